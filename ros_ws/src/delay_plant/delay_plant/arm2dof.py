@@ -1,0 +1,231 @@
+"""Planar 2-DOF revolute arm of Bahrami & Namvar, Sec. VI: minimal and non-minimal models.
+
+Conventions: the arm moves in the vertical x-y plane of the base frame, +y up; q = 0 puts both
+links along +x; joint angles are measured counter-clockwise about +z, q2 relative to link 1.
+The gravity vector ``g0`` enters the potential energy as U(p) = sum_i m_i g0^T p_i (paper,
+Sec. II), so g0 = [0, 9.81, 0] m/s^2 means "potential grows with height".
+
+State layout everywhere: x = [q1, q2, qd1, qd2] (rad, rad/s); input tau = [tau1, tau2] (N m).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .errors import ModelError
+
+FloatArray = NDArray[np.float64]
+
+#: How a paper's scalar link inertia I_i fills the 3x3 tensor I_i^i of the 3-D model:
+#: ``isotropic`` = I_i * eye(3); ``zz`` = diag(0, 0, I_i) (singular D, for analysis only).
+InertiaFill = Literal['isotropic', 'zz']
+#: ``3d``: m = 6n (p_i in R^3, omega_i in R^3); ``planar``: m = 3n (p_i in R^2, omega_i,z).
+NonMinimalVariant = Literal['3d', 'planar']
+
+
+@dataclass(frozen=True)
+class Arm2DofParams:
+    """Constants of the arm (SI units). Defaults: the paper's Sec. VI values."""
+
+    l1: float = 0.38    #: link 1 length, m
+    l2: float = 0.38    #: link 2 length, m (enters only the end-effector position)
+    lc1: float = 0.19   #: joint 1 to centre of mass of link 1, m
+    lc2: float = 0.19   #: joint 2 to centre of mass of link 2, m
+    m1: float = 2.24    #: mass of link 1, kg
+    m2: float = 1.0     #: mass of link 2, kg
+    I1: float = 0.81    #: inertia of link 1 about its centre of mass (z axis), kg m^2
+    I2: float = 0.4     #: inertia of link 2 about its centre of mass (z axis), kg m^2
+    g0: tuple[float, float, float] = field(default=(0.0, 9.81, 0.0))  #: gravity vector, m/s^2
+
+    def __post_init__(self) -> None:
+        for name in ('l1', 'l2', 'lc1', 'lc2', 'm1', 'm2', 'I1', 'I2'):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0):
+                raise ModelError(f'arm2dof parameter {name} must be a finite number > 0, got {value!r}')
+        if len(self.g0) != 3 or not all(np.isfinite(self.g0)):
+            raise ModelError(f'arm2dof parameter g0 must be 3 finite numbers, got {self.g0!r}')
+
+    @property
+    def gravity_y(self) -> float:
+        """Vertical (+y) component of g0, m/s^2 (the only one a planar x-y arm feels in-plane)."""
+        return float(self.g0[1])
+
+
+JOINT_NAMES: tuple[str, str] = ('joint1', 'joint2')
+
+
+def _q(q: ArrayLike) -> FloatArray:
+    arr = np.asarray(q, dtype=np.float64)
+    if arr.shape != (2,):
+        raise ModelError(f'q must have shape (2,), got {arr.shape}')
+    return arr
+
+
+def mass_matrix(params: Arm2DofParams, q: ArrayLike) -> FloatArray:
+    """Joint-space inertia M(q), shape (2, 2), kg m^2."""
+    q = _q(q)
+    p = params
+    c2 = np.cos(q[1])
+    m11 = p.m1 * p.lc1**2 + p.m2 * (p.l1**2 + p.lc2**2 + 2.0 * p.l1 * p.lc2 * c2) + p.I1 + p.I2
+    m12 = p.m2 * (p.lc2**2 + p.l1 * p.lc2 * c2) + p.I2
+    m22 = p.m2 * p.lc2**2 + p.I2
+    return np.array([[m11, m12], [m12, m22]])
+
+
+def coriolis_matrix(params: Arm2DofParams, q: ArrayLike, qd: ArrayLike) -> FloatArray:
+    """Coriolis/centrifugal matrix C(q, qd) (Christoffel form, M' - 2C skew), shape (2, 2)."""
+    q = _q(q)
+    qd = _q(qd)
+    h = -params.m2 * params.l1 * params.lc2 * np.sin(q[1])
+    return np.array([[h * qd[1], h * (qd[0] + qd[1])], [-h * qd[0], 0.0]])
+
+
+def gravity_torque(params: Arm2DofParams, q: ArrayLike) -> FloatArray:
+    """Gravity torque g(q) = dU/dq, shape (2,), N m."""
+    q = _q(q)
+    p = params
+    g = p.gravity_y
+    c1 = np.cos(q[0])
+    c12 = np.cos(q[0] + q[1])
+    # The x component of g0 would act through -sin terms; include it for generality.
+    gx = float(p.g0[0])
+    s1 = np.sin(q[0])
+    s12 = np.sin(q[0] + q[1])
+    g1 = (p.m1 * p.lc1 + p.m2 * p.l1) * (g * c1 - gx * s1) + p.m2 * p.lc2 * (g * c12 - gx * s12)
+    g2 = p.m2 * p.lc2 * (g * c12 - gx * s12)
+    return np.array([g1, g2])
+
+
+def inverse_dynamics(
+    params: Arm2DofParams, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike
+) -> FloatArray:
+    """Torque tau = M(q) qdd + C(q, qd) qd + g(q), shape (2,), N m."""
+    qdd = _q(qdd)
+    qd_arr = _q(qd)
+    return mass_matrix(params, q) @ qdd + coriolis_matrix(params, q, qd_arr) @ qd_arr + \
+        gravity_torque(params, q)
+
+
+def forward_dynamics(
+    params: Arm2DofParams, q: ArrayLike, qd: ArrayLike, tau: ArrayLike
+) -> FloatArray:
+    """Joint acceleration qdd = M^-1 (tau - C qd - g), shape (2,), rad/s^2."""
+    qd_arr = _q(qd)
+    rhs = _q(tau) - coriolis_matrix(params, q, qd_arr) @ qd_arr - gravity_torque(params, q)
+    return np.linalg.solve(mass_matrix(params, q), rhs)
+
+
+def state_derivative(params: Arm2DofParams, x: FloatArray, tau: FloatArray) -> FloatArray:
+    """dx/dt for x = [q, qd], shape (4,)."""
+    qdd = forward_dynamics(params, x[:2], x[2:], tau)
+    return np.concatenate((x[2:], qdd))
+
+
+def com_positions(params: Arm2DofParams, q: ArrayLike) -> FloatArray:
+    """Forward kinematics of the link centres of mass, p = phi_p(q), shape (2, 3), m."""
+    q = _q(q)
+    p = params
+    c1, s1 = np.cos(q[0]), np.sin(q[0])
+    c12, s12 = np.cos(q[0] + q[1]), np.sin(q[0] + q[1])
+    return np.array([
+        [p.lc1 * c1, p.lc1 * s1, 0.0],
+        [p.l1 * c1 + p.lc2 * c12, p.l1 * s1 + p.lc2 * s12, 0.0],
+    ])
+
+
+def total_energy(params: Arm2DofParams, x: ArrayLike) -> float:
+    """Kinetic + potential energy of state x = [q, qd], J (U = sum m_i g0^T p_i)."""
+    x = np.asarray(x, dtype=np.float64)
+    q, qd = x[:2], x[2:]
+    kinetic = 0.5 * qd @ mass_matrix(params, q) @ qd
+    g0 = np.asarray(params.g0)
+    pos = com_positions(params, q)
+    potential = params.m1 * g0 @ pos[0] + params.m2 * g0 @ pos[1]
+    return float(kinetic + potential)
+
+
+# ----------------------------------------------------------------------------------------------
+# Non-minimal model (paper Sec. II): v = J(q) qd, D vdot + g_c = f, tau = J^T f.
+# ----------------------------------------------------------------------------------------------
+
+def nonminimal_jacobian(
+    params: Arm2DofParams, q: ArrayLike, *, variant: NonMinimalVariant = '3d'
+) -> FloatArray:
+    """Generalised Jacobian J(q): v = J(q) qd.
+
+    ``3d``: v = [p1dot (3), p2dot (3), omega_1^1 (3), omega_2^2 (3)], shape (12, 2).
+    ``planar``: v = [p1dot_xy (2), p2dot_xy (2), omega_1z, omega_2z], shape (6, 2).
+    """
+    q = _q(q)
+    p = params
+    s1, c1 = np.sin(q[0]), np.cos(q[0])
+    s12, c12 = np.sin(q[0] + q[1]), np.cos(q[0] + q[1])
+    jp1 = np.array([[-p.lc1 * s1, 0.0], [p.lc1 * c1, 0.0]])
+    jp2 = np.array([[-p.l1 * s1 - p.lc2 * s12, -p.lc2 * s12],
+                    [p.l1 * c1 + p.lc2 * c12, p.lc2 * c12]])
+    jw1 = np.array([[1.0, 0.0]])
+    jw2 = np.array([[1.0, 1.0]])
+    if variant == 'planar':
+        return np.vstack((jp1, jp2, jw1, jw2))
+    if variant == '3d':
+        zero = np.zeros((1, 2))
+        zero2 = np.zeros((2, 2))
+        return np.vstack((jp1, zero, jp2, zero, zero2, jw1, zero2, jw2))
+    raise ModelError(f"variant must be '3d' or 'planar', got {variant!r}")
+
+
+def nonminimal_jacobian_dot(
+    params: Arm2DofParams, q: ArrayLike, qd: ArrayLike, *, variant: NonMinimalVariant = '3d'
+) -> FloatArray:
+    """Time derivative Jdot(q, qd) of :func:`nonminimal_jacobian`, same shape."""
+    q = _q(q)
+    qd = _q(qd)
+    p = params
+    s1, c1 = np.sin(q[0]), np.cos(q[0])
+    s12, c12 = np.sin(q[0] + q[1]), np.cos(q[0] + q[1])
+    w1 = qd[0]
+    w12 = qd[0] + qd[1]
+    jp1 = np.array([[-p.lc1 * c1 * w1, 0.0], [-p.lc1 * s1 * w1, 0.0]])
+    jp2 = np.array([[-p.l1 * c1 * w1 - p.lc2 * c12 * w12, -p.lc2 * c12 * w12],
+                    [-p.l1 * s1 * w1 - p.lc2 * s12 * w12, -p.lc2 * s12 * w12]])
+    zero_w = np.zeros((1, 2))
+    if variant == 'planar':
+        return np.vstack((jp1, jp2, zero_w, zero_w))
+    if variant == '3d':
+        zero = np.zeros((1, 2))
+        zero3 = np.zeros((3, 2))
+        return np.vstack((jp1, zero, jp2, zero, zero3, zero3))
+    raise ModelError(f"variant must be '3d' or 'planar', got {variant!r}")
+
+
+def nonminimal_inertia(
+    params: Arm2DofParams, *, variant: NonMinimalVariant = '3d', inertia_fill: InertiaFill = 'isotropic'
+) -> FloatArray:
+    """Constant generalised inertia D = diag(m1 I, m2 I, I_1^1, I_2^2), shape (m, m)."""
+    p = params
+    if variant == 'planar':
+        return np.diag([p.m1, p.m1, p.m2, p.m2, p.I1, p.I2])
+    if variant != '3d':
+        raise ModelError(f"variant must be '3d' or 'planar', got {variant!r}")
+    if inertia_fill == 'isotropic':
+        t1, t2 = [p.I1] * 3, [p.I2] * 3
+    elif inertia_fill == 'zz':
+        t1, t2 = [0.0, 0.0, p.I1], [0.0, 0.0, p.I2]
+    else:
+        raise ModelError(f"inertia_fill must be 'isotropic' or 'zz', got {inertia_fill!r}")
+    return np.diag([p.m1] * 3 + [p.m2] * 3 + t1 + t2)
+
+
+def nonminimal_gravity(params: Arm2DofParams, *, variant: NonMinimalVariant = '3d') -> FloatArray:
+    """Constant link gravity vector g_c = [dU/dp, 0...], shape (m,), N."""
+    p = params
+    g0 = np.asarray(p.g0, dtype=np.float64)
+    if variant == 'planar':
+        return np.concatenate((p.m1 * g0[:2], p.m2 * g0[:2], np.zeros(2)))
+    if variant == '3d':
+        return np.concatenate((p.m1 * g0, p.m2 * g0, np.zeros(6)))
+    raise ModelError(f"variant must be '3d' or 'planar', got {variant!r}")

@@ -1,0 +1,55 @@
+"""Fixed-step Runge-Kutta 4 with the input held constant over the step."""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .errors import ModelError
+
+#: f(t, x, u) -> dx/dt, all float64 1-D arrays (x: shape (2n,), u: shape (n,)).
+Dynamics = Callable[[float, NDArray[np.float64], NDArray[np.float64]], NDArray[np.float64]]
+
+
+def rk4_step(
+    f: Dynamics,
+    t: float,
+    x: NDArray[np.float64],
+    u: NDArray[np.float64],
+    dt: float,
+    *,
+    substeps: int = 1,
+) -> NDArray[np.float64]:
+    """Advance ``x`` from ``t`` to ``t + dt`` with classic RK4, input ``u`` held constant.
+
+    Args:
+        f: the dynamics ``f(t, x, u) -> xdot``.
+        t: start time in s.
+        x: state at ``t``, shape (2n,) = [q, qdot].
+        u: input held over the whole period, shape (n,).
+        dt: period in s (> 0).
+        substeps: number of equal RK4 sub-steps inside the period (>= 1).
+
+    Returns:
+        The state at ``t + dt``, a new array of the same shape as ``x``.
+
+    Raises:
+        ModelError: on a non-positive ``dt`` or ``substeps``.
+    """
+    if not dt > 0.0:
+        raise ModelError(f'dt must be > 0, got {dt!r}')
+    if substeps < 1:
+        raise ModelError(f'substeps must be >= 1, got {substeps!r}')
+    h = dt / substeps
+    state = np.array(x, dtype=np.float64, copy=True)
+    time = t
+    for _ in range(substeps):
+        k1 = f(time, state, u)
+        k2 = f(time + 0.5 * h, state + 0.5 * h * k1, u)
+        k3 = f(time + 0.5 * h, state + 0.5 * h * k2, u)
+        k4 = f(time + h, state + h * k3, u)
+        state = state + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        time = t + h * (_ + 1)
+    return state

@@ -1,0 +1,66 @@
+"""The plant models a plant node can integrate, behind one small interface."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Mapping, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from . import arm2dof
+from .errors import ModelError
+
+FloatArray = NDArray[np.float64]
+
+
+class PlantModel(Protocol):
+    """What the plant node and the offline simulator need from a model."""
+
+    name: str
+    joint_names: tuple[str, ...]
+
+    def derivative(self, t: float, x: FloatArray, u: FloatArray) -> FloatArray:
+        """dx/dt at time t (s) for state x = [q, qd] (shape (2n,)) and input u (shape (n,))."""
+        ...  # pragma: no cover
+
+
+@dataclass(frozen=True)
+class Arm2DofPlant:
+    """The 2-DOF arm as a :class:`PlantModel`; input = joint torques (N m)."""
+
+    params: arm2dof.Arm2DofParams = arm2dof.Arm2DofParams()
+    name: str = 'arm2dof'
+    joint_names: tuple[str, ...] = arm2dof.JOINT_NAMES
+
+    def derivative(self, t: float, x: FloatArray, u: FloatArray) -> FloatArray:
+        return arm2dof.state_derivative(self.params, x, u)
+
+
+def _make_arm2dof(overrides: Mapping[str, float]) -> PlantModel:
+    fields = {k: float(v) for k, v in overrides.items() if k != 'g0'}
+    unknown = set(fields) - set(arm2dof.Arm2DofParams.__dataclass_fields__)
+    if unknown:
+        raise ModelError(f'unknown arm2dof parameter(s): {sorted(unknown)}')
+    if 'g0' in overrides:
+        fields['g0'] = tuple(float(v) for v in overrides['g0'])  # type: ignore[assignment]
+    return Arm2DofPlant(arm2dof.Arm2DofParams(**fields))  # type: ignore[arg-type]
+
+
+#: name -> factory(overrides) ; other models register here.
+MODEL_FACTORIES: dict[str, Callable[[Mapping[str, float]], PlantModel]] = {
+    'arm2dof': _make_arm2dof,
+}
+
+
+def make_model(name: str, overrides: Mapping[str, float] | None = None) -> PlantModel:
+    """Build the model called ``name`` with parameter ``overrides``.
+
+    Raises:
+        ModelError: unknown model name or parameter.
+    """
+    try:
+        factory = MODEL_FACTORIES[name]
+    except KeyError:
+        raise ModelError(f'unknown model {name!r}; known: {sorted(MODEL_FACTORIES)}') from None
+    return factory(dict(overrides or {}))
