@@ -1,0 +1,189 @@
+"""The controller node: a control law on the delayed joint states.
+
+Subscribes ``/clock`` and ``/joint_states/delayed``; publishes ``/joint_command`` (name + effort,
+stamped with the tick it is for) and ``/reference`` (q_r in position, qd_r in velocity, qdd_r in
+effort, same stamp). In ``lockstep`` the n-th delayed message is paired with the n-th /clock tick
+(the relay emits exactly one message per tick, in tick order), so the result never depends on the
+order in which the two topics are delivered. In ``realtime`` each delayed message is answered at
+the latest /clock time.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections import deque
+from typing import Any, Deque, Sequence
+
+import numpy as np
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from delay_plant.models import make_model
+from delay_plant.ros_common import loop_qos, ns_from_stamp, set_ros_environment_defaults, \
+    stamp_from_ns
+
+from .errors import ControllerError, LawError
+from .factory import make_law
+from .laws import Command, Measurement
+
+
+def parse_joint_state(msg: JointState, joint_names: list[str]) -> Measurement:
+    """A validated :class:`Measurement` from a JointState (reordered to ``joint_names``).
+
+    Raises:
+        LawError: names missing or different, arrays of the wrong length, NaN/inf values.
+    """
+    n = len(joint_names)
+    names = list(msg.name)
+    if sorted(names) != sorted(joint_names) or len(names) != n:
+        raise LawError(f'joint names {names} do not match the model\'s {joint_names}')
+    if len(msg.position) != n or len(msg.velocity) != n:
+        raise LawError(f'position/velocity need {n} entries, got {len(msg.position)} and '
+                       f'{len(msg.velocity)}')
+    order = [names.index(j) for j in joint_names]
+    position = np.asarray(msg.position, dtype=np.float64)[order]
+    velocity = np.asarray(msg.velocity, dtype=np.float64)[order]
+    if not (np.all(np.isfinite(position)) and np.all(np.isfinite(velocity))):
+        raise LawError(f'non-finite state: position {position.tolist()}, '
+                       f'velocity {velocity.tolist()}')
+    return Measurement(ns_from_stamp(msg.header.stamp), position, velocity)
+
+
+class ControllerNode(Node):
+    """Translates delayed JointState messages into law calls and the law's output into commands."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('controller', **kwargs)
+        ro = {'read_only': True}
+        self.declare_parameter('controller', 'computed_torque', ParameterDescriptor(
+            description='control law: computed_torque', **ro))
+        self.declare_parameter('model', 'arm2dof', ParameterDescriptor(
+            description='the model the law is built on', **ro))
+        self.declare_parameter('mode', 'lockstep', ParameterDescriptor(
+            description='lockstep (pair the n-th delayed sample with the n-th tick) or realtime',
+            **ro))
+        self.declare_parameter('kp', [16.0, 16.0], ParameterDescriptor(
+            description='computed_torque: proportional gain per joint, 1/s^2', **ro))
+        self.declare_parameter('kd', [8.0, 8.0], ParameterDescriptor(
+            description='computed_torque: derivative gain per joint, 1/s', **ro))
+        self.declare_parameter('reference', 'bahrami', ParameterDescriptor(
+            description='reference trajectory: bahrami = [sin t, cos 2t] rad', **ro))
+        self.declare_parameter('reference_time', 'now', ParameterDescriptor(
+            description="computed_torque: compare the measurement with q_r at 'now' (standard "
+                        "controller) or at the measurement's 'stamp' (delay-aware)", **ro))
+        self.declare_parameter('qos_depth', 1000, ParameterDescriptor(
+            description='history depth of the loop topics', **ro))
+        gp = self.get_parameter
+        self.mode = str(gp('mode').value)
+        if self.mode not in ('lockstep', 'realtime'):
+            raise ControllerError(f"parameter mode must be 'lockstep' or 'realtime', "
+                                  f"got {self.mode!r}")
+        model = make_model(str(gp('model').value))
+        self.joint_names = list(model.joint_names)
+        law_params = {'kp': list(gp('kp').value), 'kd': list(gp('kd').value),
+                      'reference': str(gp('reference').value),
+                      'reference_time': str(gp('reference_time').value)}
+        self.law = make_law(str(gp('controller').value), model, law_params)
+        self.ticks: Deque[int] = deque()
+        self.samples: Deque[Measurement | None] = deque()
+        self.last_valid: Measurement | None = None
+        self.latest_clock_ns: int | None = None
+        self.answered = 0
+        self.rejected = 0
+        self.qos = loop_qos(int(gp('qos_depth').value))
+        self.clock_sub = self.create_subscription(Clock, '/clock', self._on_clock, self.qos)
+        self.state_sub = self.create_subscription(JointState, '/joint_states/delayed',
+                                                  self._on_delayed, self.qos)
+        self.command_pub = None
+        self.reference_pub = None
+        # Publishers appear only once our inputs are matched: the plant waits for the
+        # /joint_command publisher, so tick 0 cannot start before this node can hear it.
+        self._ready_timer = self.create_timer(0.01, self._create_outputs_when_matched)
+
+    def _create_outputs_when_matched(self) -> None:
+        if self.clock_sub.get_publisher_count() < 1 or self.state_sub.get_publisher_count() < 1:
+            return
+        self._ready_timer.cancel()
+        self.reference_pub = self.create_publisher(JointState, '/reference', self.qos)
+        self.command_pub = self.create_publisher(JointState, '/joint_command', self.qos)
+        self.get_logger().info(f'{self.law.name} ready ({self.mode})')
+        self._drain()
+
+    def _on_clock(self, msg: Clock) -> None:
+        t_ns = ns_from_stamp(msg.clock)
+        self.latest_clock_ns = t_ns
+        if self.mode == 'lockstep':
+            self.ticks.append(t_ns)
+            self._drain()
+
+    def _on_delayed(self, msg: JointState) -> None:
+        try:
+            sample: Measurement | None = parse_joint_state(msg, self.joint_names)
+            self.last_valid = sample
+        except LawError as exc:
+            self.rejected += 1
+            self.get_logger().warn(f'rejected delayed state, holding the last valid one: {exc}',
+                                   throttle_duration_sec=1.0)
+            sample = self.last_valid
+        if self.mode == 'lockstep':
+            self.samples.append(sample)
+            self._drain()
+        elif sample is not None and self.latest_clock_ns is not None:
+            self._answer(self.latest_clock_ns, sample)
+
+    def _drain(self) -> None:
+        if self.command_pub is None:
+            return
+        while self.ticks and self.samples:
+            t_ns = self.ticks.popleft()
+            sample = self.samples.popleft()
+            if sample is None:
+                self.get_logger().error(f'no valid measurement yet for tick {t_ns} ns: skipped')
+                continue
+            self._answer(t_ns, sample)
+
+    def _answer(self, t_ns: int, sample: Measurement) -> None:
+        command: Command = self.law.step(t_ns, sample)
+        stamp = stamp_from_ns(t_ns)
+        ref = JointState()
+        ref.header.stamp = stamp
+        ref.name = self.joint_names
+        ref.position = command.reference.position.tolist()
+        ref.velocity = command.reference.velocity.tolist()
+        ref.effort = command.reference.acceleration.tolist()
+        cmd = JointState()
+        cmd.header.stamp = stamp
+        cmd.name = self.joint_names
+        cmd.effort = command.effort.tolist()
+        assert self.reference_pub is not None and self.command_pub is not None
+        self.reference_pub.publish(ref)
+        self.command_pub.publish(cmd)
+        self.answered += 1
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point: ``python -m delay_controller.controller_node --ros-args -p kp:=[16.0,16.0]``."""
+    set_ros_environment_defaults()
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = ControllerNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ControllerError as exc:
+        print(f'controller: {exc}', file=sys.stderr)
+        return 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

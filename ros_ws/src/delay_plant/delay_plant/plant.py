@@ -1,0 +1,83 @@
+"""The plant's step function, shared by the plant node and the offline simulator."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .errors import CommandError, ModelError
+from .integrator import rk4_step
+from .models import PlantModel
+
+FloatArray = NDArray[np.float64]
+
+
+def period_ns_from_rate(rate_hz: float) -> int:
+    """Control period in integer nanoseconds for ``rate_hz``.
+
+    Raises:
+        ModelError: if the rate is not positive or 1e9 / rate_hz is not an integer number of ns.
+    """
+    if not (np.isfinite(rate_hz) and rate_hz > 0):
+        raise ModelError(f'rate_hz must be a finite number > 0, got {rate_hz!r}')
+    period = 1e9 / rate_hz
+    period_ns = int(round(period))
+    if period_ns <= 0 or abs(period - period_ns) > 1e-6:
+        raise ModelError(f'rate_hz={rate_hz!r} gives a period of {period!r} ns, not a whole number')
+    return period_ns
+
+
+def ns_to_s(t_ns: int) -> float:
+    """Integer nanoseconds to float seconds (the one conversion every module uses)."""
+    return t_ns * 1e-9
+
+
+@dataclass(frozen=True)
+class PlantStepper:
+    """Integrates a model over one control period with the effort held (zero-order hold).
+
+    Attributes:
+        model: the plant model.
+        period_ns: control period, ns.
+        substeps: RK4 sub-steps per period.
+        effort_limit: symmetric saturation per joint, shape (n,), in the input's unit.
+    """
+
+    model: PlantModel
+    period_ns: int
+    substeps: int
+    effort_limit: FloatArray
+
+    @classmethod
+    def create(
+        cls, model: PlantModel, *, rate_hz: float, substeps: int = 1,
+        effort_limit: ArrayLike = np.inf,
+    ) -> 'PlantStepper':
+        """Validate the arguments and build a stepper (``effort_limit`` scalar or per joint)."""
+        n = len(model.joint_names)
+        limit = np.broadcast_to(np.asarray(effort_limit, dtype=np.float64), (n,)).copy()
+        if np.any(~(limit > 0)):
+            raise ModelError(f'effort_limit must be > 0 for every joint, got {limit.tolist()}')
+        if int(substeps) < 1:
+            raise ModelError(f'substeps must be >= 1, got {substeps!r}')
+        return cls(model, period_ns_from_rate(rate_hz), int(substeps), limit)
+
+    @property
+    def n_joints(self) -> int:
+        return len(self.model.joint_names)
+
+    def saturate(self, effort: ArrayLike) -> FloatArray:
+        """Clip a commanded effort to the limits; rejects wrong shapes and non-finite values."""
+        arr = np.asarray(effort, dtype=np.float64)
+        if arr.shape != (self.n_joints,):
+            raise CommandError(f'effort must have {self.n_joints} entries, got shape {arr.shape}')
+        if not np.all(np.isfinite(arr)):
+            raise CommandError(f'effort must be finite, got {arr.tolist()}')
+        return np.clip(arr, -self.effort_limit, self.effort_limit)
+
+    def step(self, t_ns: int, state: FloatArray, applied_effort: FloatArray) -> FloatArray:
+        """State at ``t_ns + period_ns`` from ``state`` at ``t_ns`` with the (saturated) effort held."""
+        return rk4_step(self.model.derivative, ns_to_s(t_ns), state, applied_effort,
+                        ns_to_s(self.period_ns), substeps=self.substeps)

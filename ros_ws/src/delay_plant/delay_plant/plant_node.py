@@ -1,0 +1,305 @@
+"""The plant node: integrates the robot model and is the loop's only clock.
+
+Publishes ``/clock`` (rosgraph_msgs/Clock) and ``/joint_states`` (sensor_msgs/JointState: q, qd and
+the effort applied over the previous period; header.stamp = acquisition time), applies
+``/joint_command`` (sensor_msgs/JointState, name + effort; header.stamp = the tick it is for).
+
+Modes: ``lockstep`` (default) publishes tick k and waits for the command stamped t_k before it
+integrates to t_{k+1}; a command for another tick, or none within ``command_timeout`` seconds of
+wall time, stops the run with an error naming the silent node. ``realtime`` steps on a wall-clock
+timer and applies the latest valid command (zero-order hold).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from typing import Any, Sequence
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.duration import Duration
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.task import Future
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from .errors import CommandError, PlantError
+from .models import make_model
+from .plant import PlantStepper
+from .ros_common import loop_qos, ns_from_stamp, set_ros_environment_defaults, stamp_from_ns
+
+
+def _descriptor(description: str, *, read_only: bool = True, float_range: tuple | None = None,
+                int_range: tuple | None = None) -> ParameterDescriptor:
+    desc = ParameterDescriptor(description=description, read_only=read_only)
+    if float_range is not None:
+        desc.floating_point_range = [FloatingPointRange(
+            from_value=float(float_range[0]), to_value=float(float_range[1]), step=0.0)]
+    if int_range is not None:
+        desc.integer_range = [IntegerRange(from_value=int(int_range[0]),
+                                           to_value=int(int_range[1]), step=1)]
+    return desc
+
+
+class PlantNode(Node):
+    """Integrates the model, publishes the clock and the joint states, applies commands."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('plant', **kwargs)
+        p = self.declare_parameter
+        p('model', 'arm2dof', _descriptor('plant model: arm2dof'))
+        p('mode', 'lockstep', _descriptor('lockstep (wait for each command) or realtime'))
+        p('rate_hz', 1000.0, _descriptor('control and measurement rate, Hz',
+                                          float_range=(1.0, 100000.0)))
+        p('substeps', 1, _descriptor('RK4 sub-steps per control period', int_range=(1, 1000)))
+        p('duration', 10.0, _descriptor('simulated time to run, s (the plant then stops)',
+                                         float_range=(0.0, 1.0e7)))
+        p('initial_position', [0.0, 0.0], _descriptor('q(0), rad'))
+        p('initial_velocity', [0.0, 0.0], _descriptor('qd(0), rad/s'))
+        p('effort_limit', [50.0, 50.0], _descriptor('symmetric effort limit per joint, N m'))
+        p('command_timeout', 10.0, _descriptor(
+            'lockstep: wall-clock seconds to wait for a tick\'s command before failing',
+            float_range=(0.01, 3600.0)))
+        p('startup_timeout', 60.0, _descriptor(
+            'wall-clock seconds to wait for every endpoint to match before tick 0',
+            float_range=(0.1, 3600.0)))
+        p('min_state_subscribers', 1, _descriptor(
+            'matched /joint_states subscriptions required before tick 0 (relay + recorder = 2)',
+            int_range=(0, 100)))
+        p('min_clock_subscribers', 1, _descriptor(
+            'matched /clock subscriptions required before tick 0', int_range=(0, 100)))
+        p('qos_depth', 1000, _descriptor('history depth of the loop topics', int_range=(1, 100000)))
+        for name in ('l1', 'l2', 'lc1', 'lc2', 'm1', 'm2', 'I1', 'I2'):
+            p(f'arm2dof.{name}', float('nan'), _descriptor(
+                f'arm2dof constant {name} (SI); NaN keeps the paper value'))
+
+        gp = self.get_parameter
+        overrides = {name: gp(f'arm2dof.{name}').value
+                     for name in ('l1', 'l2', 'lc1', 'lc2', 'm1', 'm2', 'I1', 'I2')
+                     if not math.isnan(gp(f'arm2dof.{name}').value)}
+        self.mode = str(gp('mode').value)
+        if self.mode not in ('lockstep', 'realtime'):
+            raise PlantError(f"parameter mode must be 'lockstep' or 'realtime', got {self.mode!r}")
+        self.model = make_model(str(gp('model').value), overrides)
+        self.stepper = PlantStepper.create(
+            self.model, rate_hz=float(gp('rate_hz').value), substeps=int(gp('substeps').value),
+            effort_limit=list(gp('effort_limit').value))
+        n = self.stepper.n_joints
+        q0 = np.asarray(gp('initial_position').value, dtype=np.float64)
+        qd0 = np.asarray(gp('initial_velocity').value, dtype=np.float64)
+        if q0.shape != (n,) or qd0.shape != (n,):
+            raise PlantError(f'parameters initial_position/initial_velocity need {n} entries, '
+                             f'got {q0.shape[0]} and {qd0.shape[0]}')
+        self.joint_names = list(self.model.joint_names)
+        self.state = np.concatenate((q0, qd0))
+        self.applied = np.zeros(n)
+        self.last_ticks = int(round(float(gp('duration').value) * float(gp('rate_hz').value)))
+        self.command_timeout = float(gp('command_timeout').value)
+        self.startup_timeout = float(gp('startup_timeout').value)
+        self.tick = 0
+        self.awaiting = False
+        self.deadline = 0.0
+        self.started_wall = 0.0
+        self.rejected = 0
+        self.published = 0
+        self.finished: Future = Future()
+        self.error: str | None = None
+
+        qos = loop_qos(int(gp('qos_depth').value))
+        self.clock_pub = self.create_publisher(Clock, '/clock', qos)
+        self.state_pub = self.create_publisher(JointState, '/joint_states', qos)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos)
+        self.command_sub = self.create_subscription(JointState, '/joint_command',
+                                                    self._on_command, qos)
+        self._startup_began = time.monotonic()
+        self._wait_timer = self.create_timer(0.01, self._wait_for_graph)
+        self._watchdog = None
+
+    # -- start-up -------------------------------------------------------------------------------
+    def _graph_ready(self) -> tuple[bool, str]:
+        gp = self.get_parameter
+        need_state = int(gp('min_state_subscribers').value)
+        need_clock = int(gp('min_clock_subscribers').value)
+        have_state = self.state_pub.get_subscription_count()
+        have_clock = self.clock_pub.get_subscription_count()
+        have_cmd = self.command_sub.get_publisher_count()
+        missing = []
+        if have_state < need_state:
+            missing.append(f'/joint_states subscribers {have_state}/{need_state}')
+        if have_clock < need_clock:
+            missing.append(f'/clock subscribers {have_clock}/{need_clock}')
+        if self.mode == 'lockstep' and have_cmd < 1:
+            missing.append('/joint_command publishers 0/1 (controller)')
+        return not missing, ', '.join(missing)
+
+    def _wait_for_graph(self) -> None:
+        ready, missing = self._graph_ready()
+        if not ready:
+            if time.monotonic() - self._startup_began > self.startup_timeout:
+                self._fail(f'startup: not every endpoint matched within {self.startup_timeout} s: '
+                           f'{missing}')
+            return
+        self._wait_timer.cancel()
+        self.get_logger().info(
+            f'graph matched after {time.monotonic() - self._startup_began:.2f} s; '
+            f'{self.mode} run of {self.last_ticks} periods at {1e9 / self.stepper.period_ns:g} Hz')
+        self.started_wall = time.monotonic()
+        if self.mode == 'lockstep':
+            self._watchdog = self.create_timer(0.05, self._check_deadline)
+            self._publish_tick()
+        else:
+            self._watchdog = self.create_timer(self.stepper.period_ns * 1e-9, self._realtime_step)
+
+    # -- publishing ----------------------------------------------------------------------------
+    def _t_ns(self) -> int:
+        return self.tick * self.stepper.period_ns
+
+    def _publish_tick(self) -> None:
+        t_ns = self._t_ns()
+        stamp = stamp_from_ns(t_ns)
+        n = self.stepper.n_joints
+        self.clock_pub.publish(Clock(clock=stamp))
+        msg = JointState()
+        msg.header.stamp = stamp
+        msg.name = self.joint_names
+        msg.position = self.state[:n].tolist()
+        msg.velocity = self.state[n:].tolist()
+        msg.effort = self.applied.tolist()
+        self.state_pub.publish(msg)
+        self.published += 1
+        self.awaiting = True
+        self.deadline = time.monotonic() + self.command_timeout
+
+    # -- commands ------------------------------------------------------------------------------
+    def _parse_command(self, msg: JointState) -> tuple[int, np.ndarray]:
+        n = self.stepper.n_joints
+        names = list(msg.name)
+        if len(msg.effort) != n:
+            raise CommandError(f'/joint_command effort has {len(msg.effort)} entries, expected {n}')
+        effort = np.asarray(msg.effort, dtype=np.float64)
+        if names and names != self.joint_names:
+            if sorted(names) != sorted(self.joint_names) or len(names) != n:
+                raise CommandError(f'/joint_command names {names} do not match the model\'s '
+                                   f'{self.joint_names}')
+            effort = effort[[names.index(j) for j in self.joint_names]]
+        if not names:
+            raise CommandError('/joint_command has no joint names')
+        if not np.all(np.isfinite(effort)):
+            raise CommandError(f'/joint_command effort is not finite: {effort.tolist()}')
+        return ns_from_stamp(msg.header.stamp), effort
+
+    def _on_command(self, msg: JointState) -> None:
+        try:
+            stamp_ns, effort = self._parse_command(msg)
+        except CommandError as exc:
+            self.rejected += 1
+            self.get_logger().warn(f'rejected command: {exc}', throttle_duration_sec=1.0)
+            return
+        if self.mode == 'realtime':
+            self.applied = self.stepper.saturate(effort)
+            return
+        if not self.awaiting or stamp_ns != self._t_ns():
+            self._fail(f'lockstep: got a /joint_command stamped {stamp_ns} ns while waiting for '
+                       f'tick {self._t_ns()} ns (awaiting={self.awaiting}); a second controller or '
+                       f'a replayed command is on this ROS_DOMAIN_ID?')
+            return
+        self.awaiting = False
+        if self.tick >= self.last_ticks:
+            self._finish()
+            return
+        self.applied = self.stepper.saturate(effort)
+        self.state = self.stepper.step(self._t_ns(), self.state, self.applied)
+        self.tick += 1
+        self._publish_tick()
+
+    def _realtime_step(self) -> None:
+        if self.tick > 0:
+            self.state = self.stepper.step(self._t_ns() - self.stepper.period_ns, self.state,
+                                           self.applied)
+        self._publish_tick()
+        self.awaiting = False
+        if self.tick >= self.last_ticks:
+            self._finish()
+            return
+        self.tick += 1
+
+    # -- supervision ---------------------------------------------------------------------------
+    def _silent_node(self) -> str:
+        if self.count_publishers('/joint_states/delayed') == 0:
+            return 'the relay (no publisher on /joint_states/delayed)'
+        if self.count_publishers('/joint_command') == 0:
+            return 'the controller (no publisher on /joint_command)'
+        return 'the controller or the relay (both are on the graph but did not answer)'
+
+    def _check_deadline(self) -> None:
+        if self.awaiting and time.monotonic() > self.deadline and not self.finished.done():
+            self._fail(f'lockstep: no /joint_command for tick {self.tick} (t = '
+                       f'{self._t_ns() * 1e-9:.6f} s) within {self.command_timeout} s: '
+                       f'{self._silent_node()} is silent')
+
+    def _publish_diagnostics(self, level: bytes, message: str) -> None:
+        wall = max(time.monotonic() - self.started_wall, 1e-9) if self.started_wall else 0.0
+        status = DiagnosticStatus(level=level, name='plant', message=message, hardware_id='sim')
+        status.values = [
+            KeyValue(key='ticks_published', value=str(self.published)),
+            KeyValue(key='periods_integrated', value=str(self.tick)),
+            KeyValue(key='commands_rejected', value=str(self.rejected)),
+            KeyValue(key='wall_seconds', value=f'{wall:.6f}'),
+            KeyValue(key='sim_seconds', value=f'{self._t_ns() * 1e-9:.9f}'),
+        ]
+        diag = DiagnosticArray(status=[status])
+        diag.header.stamp = stamp_from_ns(self._t_ns())
+        self.diag_pub.publish(diag)
+
+    def _finish(self) -> None:
+        if self.finished.done():
+            return
+        wall = time.monotonic() - self.started_wall
+        self._publish_diagnostics(DiagnosticStatus.OK, 'finished')
+        self.get_logger().info(
+            f'finished: {self.published} ticks, {self.tick} periods in {wall:.2f} s wall '
+            f'({self.published / max(wall, 1e-9):.0f} steps/s, real-time factor '
+            f'{self._t_ns() * 1e-9 / max(wall, 1e-9):.2f}), {self.rejected} commands rejected')
+        self.finished.set_result(True)
+
+    def _fail(self, reason: str) -> None:
+        if self.finished.done():
+            return
+        self.error = reason
+        self.get_logger().error(reason)
+        self._publish_diagnostics(DiagnosticStatus.ERROR, reason)
+        self.finished.set_result(False)
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point: ``python -m delay_plant.plant_node --ros-args -p duration:=10.0``."""
+    set_ros_environment_defaults()
+    rclpy.init(args=args)
+    node = None
+    ok = False
+    try:
+        node = PlantNode()
+        rclpy.spin_until_future_complete(node, node.finished)
+        ok = bool(node.finished.done() and node.finished.result())
+        # Let reliable readers acknowledge the last samples before the publishers go away.
+        for pub in (node.clock_pub, node.state_pub, node.diag_pub):
+            pub.wait_for_all_acked(Duration(seconds=2.0))
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except PlantError as exc:
+        print(f'plant: {exc}', file=sys.stderr)
+        return 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0 if ok else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,37 @@
+"""Small ROS helpers shared by every node of the project (QoS, stamps, environment defaults)."""
+
+from __future__ import annotations
+
+import os
+
+from builtin_interfaces.msg import Time
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+#: Default depth of the loop topics' history (messages), enough for bursts and late matching.
+LOOP_QOS_DEPTH = 1000
+
+
+def set_ros_environment_defaults() -> None:
+    """Localhost-only discovery unless the user chose otherwise (call before ``rclpy.init``)."""
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+
+
+def loop_qos(depth: int = LOOP_QOS_DEPTH) -> QoSProfile:
+    """QoS of every loop topic: reliable, transient-local, keep-last ``depth``.
+
+    Transient-local lets a subscriber that matches a moment late (the recorder, say) still get the
+    first samples; reliable + depth keeps bursts; lockstep bounds what is in flight.
+    """
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def stamp_from_ns(t_ns: int) -> Time:
+    """builtin_interfaces/Time from integer nanoseconds."""
+    return Time(sec=t_ns // 1_000_000_000, nanosec=t_ns % 1_000_000_000)
+
+
+def ns_from_stamp(stamp: Time) -> int:
+    """Integer nanoseconds from builtin_interfaces/Time."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)

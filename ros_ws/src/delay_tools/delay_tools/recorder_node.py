@@ -1,0 +1,218 @@
+"""The recorder: raw subscriptions to every loop topic, one rosbag2 MCAP bag per run.
+
+Every message is stored as the CDR bytes that came off the wire; log time = receive time, publish
+time = the sender's source timestamp (from the rmw message info). The plant's own topics
+(``/clock``, ``/joint_states``) are subscribed last, once the downstream topics are matched, so the
+plant (which waits for its subscribers) cannot start tick 0 before the recorder hears everything.
+When the plant reports ``finished`` on /diagnostics, the recorder waits until every loop topic has
+the reported number of ticks, checks the counts, writes the check into the bag and closes it.
+SIGINT/SIGTERM close the bag cleanly too.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from typing import Any, Sequence
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.serialization import deserialize_message
+from rclpy.task import Future
+
+from delay_plant.ros_common import loop_qos, set_ros_environment_defaults
+
+from .bag import BagWriter, qos_yaml
+from .cdr import import_message_type
+from .errors import BagError, DelayToolsError
+from .manifest import base_manifest
+
+#: topic -> type of every topic of the loop, in the order they are subscribed (plant's last).
+LOOP_TOPICS: dict[str, str] = {
+    '/joint_states/delayed': 'sensor_msgs/msg/JointState',
+    '/joint_command': 'sensor_msgs/msg/JointState',
+    '/reference': 'sensor_msgs/msg/JointState',
+    '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
+    '/clock': 'rosgraph_msgs/msg/Clock',
+    '/joint_states': 'sensor_msgs/msg/JointState',
+}
+#: Topics with one message per tick in lockstep.
+TICK_TOPICS = ('/clock', '/joint_states', '/joint_states/delayed', '/joint_command', '/reference')
+#: Topics subscribed only after the others are matched (the plant waits for these).
+GATE_TOPICS = ('/clock', '/joint_states')
+
+
+class RecorderNode(Node):
+    """Writes every loop topic into a bag directory and verifies the counts at the end."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('recorder', **kwargs)
+        ro = {'read_only': True}
+        self.declare_parameter('output', '', ParameterDescriptor(
+            description='bag directory to create (rosbag2 layout, MCAP storage)', **ro))
+        self.declare_parameter('overwrite', False, ParameterDescriptor(
+            description='replace an existing bag directory', **ro))
+        self.declare_parameter('manifest_json', '{}', ParameterDescriptor(
+            description='run manifest (JSON object) stored as MCAP metadata', **ro))
+        self.declare_parameter('require_publishers', True, ParameterDescriptor(
+            description='wait for a matched publisher on every downstream topic before '
+                        'subscribing the plant topics', **ro))
+        self.declare_parameter('stop_on_plant_done', True, ParameterDescriptor(
+            description='close the bag and exit once the plant reports finished and every '
+                        'tick topic is complete', **ro))
+        self.declare_parameter('drain_timeout', 10.0, ParameterDescriptor(
+            description='wall seconds to wait for the last messages after the plant finished',
+            **ro))
+        self.declare_parameter('qos_depth', 1000, ParameterDescriptor(
+            description='history depth of the subscriptions', **ro))
+        self.declare_parameter('message_info', True, ParameterDescriptor(
+            description='take publish/receive times from the rmw message info (rclpy\'s '
+                        'EventsExecutor cannot deliver it: set false there; publish time is then '
+                        'the header stamp converted to ns, or the receive time)', **ro))
+        gp = self.get_parameter
+        output = str(gp('output').value)
+        if not output:
+            raise BagError('parameter output (the bag directory) is required')
+        try:
+            extra = json.loads(str(gp('manifest_json').value))
+        except json.JSONDecodeError as exc:
+            raise BagError(f'parameter manifest_json is not valid JSON: {exc}') from None
+        if not isinstance(extra, dict):
+            raise BagError('parameter manifest_json must be a JSON object')
+        self.writer = BagWriter(output, overwrite=bool(gp('overwrite').value))
+        self.manifest = {**base_manifest(), **extra,
+                         'ros_domain_id': os.environ.get('ROS_DOMAIN_ID', '0')}
+        self.writer.add_metadata('delay_loop_manifest', {
+            k: v if isinstance(v, str) else json.dumps(v, sort_keys=True)
+            for k, v in self.manifest.items()})
+        self.qos = loop_qos(int(gp('qos_depth').value))
+        depth_yaml = qos_yaml(reliability='reliable', durability='transient_local',
+                              history='keep_last', depth=int(gp('qos_depth').value))
+        self.subs: dict[str, Any] = {}
+        for topic, msgtype in LOOP_TOPICS.items():
+            self.writer.add_topic(topic, msgtype, offered_qos_profiles=depth_yaml)
+        self.expected_ticks: int | None = None
+        self.plant_done_wall: float | None = None
+        self.finished: Future = Future()
+        self.check: dict[str, Any] = {}
+        for topic in LOOP_TOPICS:
+            if topic not in GATE_TOPICS:
+                self._subscribe(topic)
+        self._gate_timer = self.create_timer(0.01, self._open_gate_when_matched)
+        self._done_timer = self.create_timer(0.05, self._check_done)
+        self.get_logger().info(f'recording {len(LOOP_TOPICS)} topics into {output}')
+
+    def _subscribe(self, topic: str) -> None:
+        msg_class = import_message_type(LOOP_TOPICS[topic])
+
+        def on_message_info(data: bytes, info: Any, topic: str = topic) -> None:
+            received = int(info.get('received_timestamp', 0)) or time.time_ns()
+            source = int(info.get('source_timestamp', 0)) or received
+            self._store(topic, data, received, source)
+
+        def on_message(data: bytes, topic: str = topic) -> None:
+            received = time.time_ns()
+            self._store(topic, data, received, received)
+
+        callback = on_message_info if self.get_parameter('message_info').value else on_message
+        self.subs[topic] = self.create_subscription(msg_class, topic, callback, self.qos,
+                                                    raw=True)
+
+    def _store(self, topic: str, data: bytes, received: int, source: int) -> None:
+        self.writer.write(topic, data, received, source)
+        if topic == '/diagnostics':
+            self._on_diagnostics(data)
+
+    def _open_gate_when_matched(self) -> None:
+        if bool(self.get_parameter('require_publishers').value):
+            for topic, sub in self.subs.items():
+                if topic != '/diagnostics' and sub.get_publisher_count() < 1:
+                    return
+        self._gate_timer.cancel()
+        for topic in GATE_TOPICS:
+            self._subscribe(topic)
+
+    def _on_diagnostics(self, data: bytes) -> None:
+        msg = deserialize_message(data, DiagnosticArray)
+        for status in msg.status:
+            if status.name == 'plant' and status.message == 'finished':
+                values = {kv.key: kv.value for kv in status.values}
+                self.expected_ticks = int(values.get('ticks_published', '0'))
+                self.plant_done_wall = time.monotonic()
+            elif status.name == 'plant' and status.level == status.ERROR:
+                self.expected_ticks = -1
+                self.plant_done_wall = time.monotonic()
+                self.check['plant_error'] = status.message
+
+    def _check_done(self) -> None:
+        if self.plant_done_wall is None or self.finished.done():
+            return
+        if not bool(self.get_parameter('stop_on_plant_done').value):
+            return
+        counts = self.writer.message_counts
+        complete = self.expected_ticks is not None and self.expected_ticks >= 0 and all(
+            counts.get(t, 0) >= self.expected_ticks for t in TICK_TOPICS)
+        timed_out = time.monotonic() - self.plant_done_wall > \
+            float(self.get_parameter('drain_timeout').value)
+        if complete or timed_out or self.expected_ticks == -1:
+            self.finished.set_result(True)
+
+    def verify(self) -> bool:
+        """Compare what was written with what the plant published; store the result in the bag."""
+        counts = self.writer.message_counts
+        self.check.update({'recorded_counts': counts, 'expected_ticks': self.expected_ticks})
+        problems = []
+        if self.expected_ticks is None:
+            problems.append('the plant never reported finished (run interrupted)')
+        elif self.expected_ticks >= 0:
+            for topic in TICK_TOPICS:
+                if counts.get(topic, 0) != self.expected_ticks:
+                    problems.append(f'{topic}: {counts.get(topic, 0)} recorded, '
+                                    f'{self.expected_ticks} published')
+        self.check['ok'] = not problems
+        self.check['problems'] = problems
+        self.writer.add_metadata('delay_loop_check', {
+            k: json.dumps(v, sort_keys=True) for k, v in self.check.items()})
+        for problem in problems:
+            self.get_logger().error(f'count check: {problem}')
+        if not problems:
+            self.get_logger().info(f'count check ok: {self.expected_ticks} ticks on every loop '
+                                   f'topic, {sum(counts.values())} messages')
+        return not problems
+
+    def close(self) -> None:
+        self.writer.close()
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point: ``python -m delay_tools.recorder_node --ros-args -p output:=runs/x``."""
+    set_ros_environment_defaults()
+    rclpy.init(args=args)
+    node = None
+    ok = False
+    try:
+        node = RecorderNode()
+        rclpy.spin_until_future_complete(node, node.finished)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except DelayToolsError as exc:
+        print(f'recorder: {exc}', file=sys.stderr)
+        return 2
+    finally:
+        if node is not None:
+            try:
+                ok = node.verify()
+            finally:
+                node.close()
+                node.destroy_node()
+        rclpy.try_shutdown()
+    return 0 if ok else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())

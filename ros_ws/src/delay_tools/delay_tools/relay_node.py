@@ -1,0 +1,112 @@
+"""The delay relay: republishes each stamped message unchanged, d seconds after its stamp.
+
+Generic over the message type (raw CDR in, the same bytes out); the delay is measured from the
+message's ``header.stamp`` (acquisition time), never from its arrival. In ``lockstep`` each input
+is a tick: the relay emits exactly one message per input, the newest one due (stamp + d <= tick),
+or the first message received while none is due yet (the initial history).
+In ``realtime`` every message is emitted once, in stamp order, at the first /clock time >= stamp + d.
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Any, Sequence
+
+import rclpy
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+
+from delay_plant.ros_common import loop_qos, ns_from_stamp, set_ros_environment_defaults
+
+from .cdr import has_header_first, header_stamp_ns, import_message_type
+from .delay_line import DelayLine
+from .errors import RelayError
+
+
+class RelayNode(Node):
+    """Holds every message of ``input_topic`` for ``delay`` seconds, then publishes it."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('relay', **kwargs)
+        self.declare_parameter('input_topic', '/joint_states', ParameterDescriptor(
+            description='topic to delay', read_only=True))
+        self.declare_parameter('output_topic', '/joint_states/delayed', ParameterDescriptor(
+            description='topic the delayed messages are published on', read_only=True))
+        self.declare_parameter('message_type', 'sensor_msgs/msg/JointState', ParameterDescriptor(
+            description='message type (pkg/msg/Type) with a std_msgs/Header first', read_only=True))
+        self.declare_parameter('delay', 0.1, ParameterDescriptor(
+            description='constant delay d, s, from header.stamp', read_only=True,
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=3600.0, step=0.0)]))
+        self.declare_parameter('mode', 'lockstep', ParameterDescriptor(
+            description='lockstep (one output per input) or realtime (release on /clock)',
+            read_only=True))
+        self.declare_parameter('qos_depth', 1000, ParameterDescriptor(
+            description='history depth of both topics', read_only=True))
+        gp = self.get_parameter
+        self.mode = str(gp('mode').value)
+        if self.mode not in ('lockstep', 'realtime'):
+            raise RelayError(f"parameter mode must be 'lockstep' or 'realtime', got {self.mode!r}")
+        delay = float(gp('delay').value)
+        if not delay >= 0:
+            raise RelayError(f'parameter delay must be >= 0 s, got {delay!r}')
+        msg_type_name = str(gp('message_type').value)
+        msg_class = import_message_type(msg_type_name)
+        if not has_header_first(msg_class):
+            raise RelayError(f'parameter message_type: {msg_type_name} has no std_msgs/Header '
+                             'as its first field, so it carries no stamp to delay from')
+        self.line: DelayLine[bytes] = DelayLine(int(round(delay * 1e9)))
+        self.relayed = 0
+        self.rejected = 0
+        qos = loop_qos(int(gp('qos_depth').value))
+        self.publisher = self.create_publisher(msg_class, str(gp('output_topic').value), qos)
+        self.subscription = self.create_subscription(
+            msg_class, str(gp('input_topic').value), self._on_input, qos, raw=True)
+        if self.mode == 'realtime':
+            self.clock_sub = self.create_subscription(Clock, '/clock', self._on_clock, qos)
+        self.get_logger().info(
+            f'{self.mode} relay {gp("input_topic").value} -> {gp("output_topic").value}, '
+            f'd = {delay:g} s')
+
+    def _on_input(self, data: bytes) -> None:
+        try:
+            stamp_ns = header_stamp_ns(data)
+            if self.mode == 'lockstep':
+                _, out = self.line.push_and_release(stamp_ns, data)
+                self.publisher.publish(out)
+                self.relayed += 1
+            else:
+                self.line.push(stamp_ns, data)
+        except RelayError as exc:
+            self.rejected += 1
+            self.get_logger().warn(f'dropped input message: {exc}', throttle_duration_sec=1.0)
+
+    def _on_clock(self, msg: Clock) -> None:
+        for _, out in self.line.pop_due(ns_from_stamp(msg.clock)):
+            self.publisher.publish(out)
+            self.relayed += 1
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point: ``python -m delay_tools.relay_node --ros-args -p delay:=0.1``."""
+    set_ros_environment_defaults()
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = RelayNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except RelayError as exc:
+        print(f'relay: {exc}', file=sys.stderr)
+        return 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,97 @@
+"""Offline simulator: the ROS graph's scenario without ROS, calling the very same step functions.
+
+Per tick k (t_k = k * period): the plant's state x(t_k) is sampled with stamp t_k; the delay line
+(the relay's core) releases one sample; the law computes the effort for t_k from it; the plant
+integrates over [t_k, t_k+1) with the saturated effort held. Ticks k = 0..N are published and
+commanded; the state is integrated N times. This is exactly what the lockstep graph does.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from delay_controller.factory import make_law
+from delay_controller.laws import Measurement
+from delay_plant.models import make_model
+from delay_plant.plant import PlantStepper
+
+from .delay_line import DelayLine
+from .scenario import Scenario
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """Arrays over ticks k = 0..N (shape (N+1,) or (N+1, n)); times in ns, SI values.
+
+    ``position``/``velocity``: the state sampled at t_k (/joint_states); ``applied_effort``: the
+    effort applied over [t_{k-1}, t_k) (zero at k = 0; what /joint_states carries in ``effort``);
+    ``delayed_stamp_ns``/``delayed_position``/``delayed_velocity``: what the relay released at t_k
+    (/joint_states/delayed); ``command``: the law's effort for t_k (/joint_command), unsaturated;
+    ``reference_*``: the reference the law used at t_k (/reference).
+    """
+
+    joint_names: tuple[str, ...]
+    stamp_ns: NDArray[np.int64]
+    position: FloatArray
+    velocity: FloatArray
+    applied_effort: FloatArray
+    delayed_stamp_ns: NDArray[np.int64]
+    delayed_position: FloatArray
+    delayed_velocity: FloatArray
+    command: FloatArray
+    reference_position: FloatArray
+    reference_velocity: FloatArray
+    reference_acceleration: FloatArray
+
+    @property
+    def tracking_error(self) -> FloatArray:
+        """q(t_k) - q_r(t_k), shape (N+1, n), rad."""
+        return self.position - self.reference_position
+
+
+def simulate(scenario: Scenario) -> SimulationResult:
+    """Run ``scenario`` offline and return every signal the graph would publish."""
+    model = make_model(scenario.model, scenario.model_params)
+    stepper = PlantStepper.create(model, rate_hz=scenario.rate_hz, substeps=scenario.substeps,
+                                  effort_limit=scenario.effort_limit)
+    law = make_law(scenario.controller, model, scenario.controller_params)
+    line: DelayLine[Measurement] = DelayLine(scenario.delay_ns)
+    n = stepper.n_joints
+    steps = scenario.ticks
+    state = np.concatenate((np.asarray(scenario.initial_position, dtype=np.float64),
+                            np.asarray(scenario.initial_velocity, dtype=np.float64)))
+    if state.shape != (2 * n,):
+        raise ValueError(f'initial_position/initial_velocity must have {n} entries each')
+    rows = steps + 1
+    out = {name: np.zeros((rows, n)) for name in (
+        'position', 'velocity', 'applied_effort', 'delayed_position', 'delayed_velocity',
+        'command', 'reference_position', 'reference_velocity', 'reference_acceleration')}
+    stamps = np.zeros(rows, dtype=np.int64)
+    delayed_stamps = np.zeros(rows, dtype=np.int64)
+    applied = np.zeros(n)
+    for k in range(rows):
+        t_ns = k * stepper.period_ns
+        sample = Measurement(t_ns, state[:n].copy(), state[n:].copy())
+        stamp, delayed = line.push_and_release(t_ns, sample)
+        command = law.step(t_ns, delayed)
+        stamps[k] = t_ns
+        delayed_stamps[k] = stamp
+        out['position'][k] = sample.position
+        out['velocity'][k] = sample.velocity
+        out['applied_effort'][k] = applied
+        out['delayed_position'][k] = delayed.position
+        out['delayed_velocity'][k] = delayed.velocity
+        out['command'][k] = command.effort
+        out['reference_position'][k] = command.reference.position
+        out['reference_velocity'][k] = command.reference.velocity
+        out['reference_acceleration'][k] = command.reference.acceleration
+        if k < steps:
+            applied = stepper.saturate(command.effort)
+            state = stepper.step(t_ns, state, applied)
+    return SimulationResult(joint_names=tuple(model.joint_names), stamp_ns=stamps,
+                            delayed_stamp_ns=delayed_stamps, **out)
