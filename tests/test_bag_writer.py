@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -45,7 +46,7 @@ TS = get_typestore(Stores.ROS2_JAZZY)
 T = TS.types
 
 
-def _time(ns: int) -> object:
+def _time(ns: int) -> Any:  # a rosbags message object
     return T['builtin_interfaces/msg/Time'](sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
@@ -163,20 +164,20 @@ def _by_topic(sent: list[Sent]) -> dict[str, list[Sent]]:
     return out
 
 
-def _stamp_ns(stamp: object) -> int:
-    return stamp.sec * 1_000_000_000 + stamp.nanosec  # type: ignore[attr-defined]
+def _stamp_ns(stamp: Any) -> int:  # builtin_interfaces/Time of either reader
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
-def _check_values(expected: Sent, decoded: object) -> None:
+def _check_values(expected: Sent, decoded: Any) -> None:  # either reader's
     """Compare a decoded message (rosbags or mcap_ros2 object) with what was written."""
     if expected.msgtype == CLOCK:
-        assert _stamp_ns(decoded.clock) == expected.stamp_ns  # type: ignore[attr-defined]
+        assert _stamp_ns(decoded.clock) == expected.stamp_ns
         return
-    assert _stamp_ns(decoded.header.stamp) == expected.stamp_ns  # type: ignore[attr-defined]
-    assert list(decoded.name) == NAMES  # type: ignore[attr-defined]
-    assert tuple(decoded.position) == expected.position  # type: ignore[attr-defined]
-    assert tuple(decoded.velocity) == expected.velocity  # type: ignore[attr-defined]
-    assert tuple(decoded.effort) == expected.effort  # type: ignore[attr-defined]
+    assert _stamp_ns(decoded.header.stamp) == expected.stamp_ns
+    assert list(decoded.name) == NAMES
+    assert tuple(decoded.position) == expected.position
+    assert tuple(decoded.velocity) == expected.velocity
+    assert tuple(decoded.effort) == expected.effort
 
 
 def test_layout_and_bytes_unchanged(loop_bag: tuple[Path, list[Sent]]) -> None:
@@ -355,7 +356,7 @@ def test_other_compressions_read_back(tmp_path: Path, compression: str) -> None:
         }
     with AnyReader([path], default_typestore=TS) as reader:
         stamps = [
-            _stamp_ns(reader.deserialize(raw, conn.msgtype).clock)
+            _stamp_ns(reader.deserialize(raw, conn.msgtype).clock)  # type: ignore[attr-defined]
             for conn, _, raw in reader.messages()
         ]
     assert stamps == [T0_NS + k * DT_NS for k in range(50)]
@@ -454,7 +455,7 @@ def test_exception_in_with_leaves_readable_bag(tmp_path: Path) -> None:
     assert info['message_count'] == 10
     with AnyReader([path], default_typestore=TS) as reader:
         positions = [
-            tuple(reader.deserialize(raw, conn.msgtype).position)
+            tuple(reader.deserialize(raw, conn.msgtype).position)  # type: ignore[attr-defined]
             for conn, _, raw in reader.messages()
         ]
     assert positions == [_state(k)[0] for k in range(10)]

@@ -24,7 +24,7 @@ from sensor_msgs.msg import JointState
 
 from delay_plant.models import make_model
 from delay_plant.ros_common import loop_qos, ns_from_stamp, set_ros_environment_defaults, \
-    stamp_from_ns
+    stamp_from_ns, steady_clock
 
 from .errors import ControllerError, LawError
 from .factory import make_law
@@ -102,7 +102,8 @@ class ControllerNode(Node):
         self.reference_pub = None
         # Publishers appear only once our inputs are matched: the plant waits for the
         # /joint_command publisher, so tick 0 cannot start before this node can hear it.
-        self._ready_timer = self.create_timer(0.01, self._create_outputs_when_matched)
+        self._ready_timer = self.create_timer(0.01, self._create_outputs_when_matched,
+                                              clock=steady_clock())
 
     def _create_outputs_when_matched(self) -> None:
         if self.clock_sub.get_publisher_count() < 1 or self.state_sub.get_publisher_count() < 1:

@@ -31,7 +31,8 @@ from sensor_msgs.msg import JointState
 from .errors import CommandError, PlantError
 from .models import make_model
 from .plant import PlantStepper
-from .ros_common import loop_qos, ns_from_stamp, set_ros_environment_defaults, stamp_from_ns
+from .ros_common import loop_qos, ns_from_stamp, set_ros_environment_defaults, \
+    stamp_from_ns, steady_clock
 
 
 def _descriptor(description: str, *, read_only: bool = True, float_range: tuple | None = None,
@@ -117,7 +118,7 @@ class PlantNode(Node):
         self.command_sub = self.create_subscription(JointState, '/joint_command',
                                                     self._on_command, qos)
         self._startup_began = time.monotonic()
-        self._wait_timer = self.create_timer(0.01, self._wait_for_graph)
+        self._wait_timer = self.create_timer(0.01, self._wait_for_graph, clock=steady_clock())
         self._watchdog = None
 
     # -- start-up -------------------------------------------------------------------------------
@@ -150,10 +151,11 @@ class PlantNode(Node):
             f'{self.mode} run of {self.last_ticks} periods at {1e9 / self.stepper.period_ns:g} Hz')
         self.started_wall = time.monotonic()
         if self.mode == 'lockstep':
-            self._watchdog = self.create_timer(0.05, self._check_deadline)
+            self._watchdog = self.create_timer(0.05, self._check_deadline, clock=steady_clock())
             self._publish_tick()
         else:
-            self._watchdog = self.create_timer(self.stepper.period_ns * 1e-9, self._realtime_step)
+            self._watchdog = self.create_timer(self.stepper.period_ns * 1e-9, self._realtime_step,
+                                              clock=steady_clock())
 
     # -- publishing ----------------------------------------------------------------------------
     def _t_ns(self) -> int:

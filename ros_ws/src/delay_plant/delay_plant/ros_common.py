@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 
 from builtin_interfaces.msg import Time
+from rclpy.clock import Clock as RosClock, ClockType
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 #: Default depth of the loop topics' history (messages), enough for bursts and late matching.
@@ -25,6 +26,11 @@ def loop_qos(depth: int = LOOP_QOS_DEPTH) -> QoSProfile:
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def steady_clock() -> RosClock:
+    """A steady (wall) clock for polling timers: sim-time timers never fire before /clock runs."""
+    return RosClock(clock_type=ClockType.STEADY_TIME)
 
 
 def stamp_from_ns(t_ns: int) -> Time:

@@ -220,7 +220,7 @@ class BagWriter:
             msg = f'chunk_size {chunk_size!r} is not a positive integer (bytes).'
             raise BagError(msg)
 
-        self.path = Path(path).resolve()
+        self.path = Path(os.path.abspath(path))  # normalized, symlinks kept (checked below)
         if not self.path.name:
             msg = f'Bag path {str(path)!r} has no directory name.'
             raise BagError(msg)
@@ -237,12 +237,15 @@ class BagWriter:
                     'not overwriting (pass overwrite=True to replace it).'
                 )
                 raise BagError(msg)
-            shutil.rmtree(self.path)
+            try:
+                shutil.rmtree(self.path)
+            except OSError as exc:
+                msg = f'Cannot remove existing bag directory {str(self.path)!r}: {exc}'
+                raise BagError(msg) from exc
 
         self._topics: dict[str, _Topic] = {}
         self._schemas: dict[str, int] = {}
         self._custom_data: dict[str, str] = {}
-        self._metadata_names: set[str] = set()
         self._start = _MAX_TIME
         self._end = 0
         self._total = 0
@@ -439,7 +442,6 @@ class BagWriter:
                 msg = f'Metadata record {name!r}: {key!r}: {value!r} is not a str -> str entry.'
                 raise BagError(msg)
         self._mcap.add_metadata(name, record)
-        self._metadata_names.add(name)
 
     def set_custom_data(self, key: str, value: str) -> None:
         """Set one ``custom_data`` entry of ``metadata.yaml`` (written on close).

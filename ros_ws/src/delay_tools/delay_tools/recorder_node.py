@@ -25,7 +25,7 @@ from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from rclpy.task import Future
 
-from delay_plant.ros_common import loop_qos, set_ros_environment_defaults
+from delay_plant.ros_common import loop_qos, set_ros_environment_defaults, steady_clock
 
 from .bag import BagWriter, qos_yaml
 from .cdr import import_message_type
@@ -103,8 +103,9 @@ class RecorderNode(Node):
         for topic in LOOP_TOPICS:
             if topic not in GATE_TOPICS:
                 self._subscribe(topic)
-        self._gate_timer = self.create_timer(0.01, self._open_gate_when_matched)
-        self._done_timer = self.create_timer(0.05, self._check_done)
+        self._gate_timer = self.create_timer(0.01, self._open_gate_when_matched,
+                                             clock=steady_clock())
+        self._done_timer = self.create_timer(0.05, self._check_done, clock=steady_clock())
         self.get_logger().info(f'recording {len(LOOP_TOPICS)} topics into {output}')
 
     def _subscribe(self, topic: str) -> None:
@@ -169,7 +170,9 @@ class RecorderNode(Node):
         problems = []
         if self.expected_ticks is None:
             problems.append('the plant never reported finished (run interrupted)')
-        elif self.expected_ticks >= 0:
+        elif self.expected_ticks < 0:
+            problems.append(f"the plant stopped with an error: {self.check.get('plant_error')}")
+        else:
             for topic in TICK_TOPICS:
                 if counts.get(topic, 0) != self.expected_ticks:
                     problems.append(f'{topic}: {counts.get(topic, 0)} recorded, '

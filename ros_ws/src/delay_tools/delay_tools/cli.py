@@ -1,0 +1,98 @@
+"""``python -m delay_tools <subcommand>``: the project's command line."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Sequence
+
+
+def _run_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    p = sub.add_parser('run', help='run one experiment through the ROS graph and record it',
+                       description='Start recorder, relay, controller and plant as separate '
+                       'processes (lockstep), record a rosbag2 MCAP bag, print a summary.')
+    p.add_argument('--scenario', help='scenario YAML (default: the built-in default experiment)')
+    p.add_argument('--duration', type=float, help='simulated time, s (default 10)')
+    p.add_argument('--delay', type=float, help='measurement delay d, s (default 0.1)')
+    p.add_argument('--rate', type=float, help='control rate, Hz (default 1000)')
+    p.add_argument('--kp', help='computed_torque kp, 1/s^2: one value or comma-separated per joint')
+    p.add_argument('--kd', help='computed_torque kd, 1/s: one value or comma-separated per joint')
+    p.add_argument('--reference-time', choices=('now', 'stamp'),
+                   help="compare the delayed measurement with q_r 'now' (standard) or at its stamp")
+    p.add_argument('--out', help='bag directory to create (default runs/<time>_<controller>_d<d>)')
+    p.add_argument('--overwrite', action='store_true', help='replace an existing bag directory')
+    p.add_argument('--json', action='store_true', help='print the summary as one JSON object')
+    return p
+
+
+def _sim_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    p = sub.add_parser('sim', help='run a scenario offline (no ROS), same step functions',
+                       description='Offline simulation of a scenario; prints the tracking summary.')
+    p.add_argument('--scenario', help='scenario YAML')
+    p.add_argument('--duration', type=float, help='simulated time, s')
+    p.add_argument('--delay', type=float, help='measurement delay d, s')
+    p.add_argument('--json', action='store_true', help='print one JSON object')
+    return p
+
+
+def _sim_main(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from .errors import DelayToolsError
+    from .scenario import Scenario
+    from .simulator import simulate
+    try:
+        scenario = Scenario.from_yaml(args.scenario) if args.scenario else Scenario()
+        changes = {k: v for k, v in (('duration', args.duration), ('delay', args.delay))
+                   if v is not None}
+        scenario = scenario.replace(**changes)
+        result = simulate(scenario)
+    except (DelayToolsError, ValueError) as exc:
+        print(f'sim: {exc}', file=sys.stderr)
+        return 2
+    err = result.tracking_error
+    joints = {name: {'rms_error': float(np.sqrt(np.mean(err[:, j] ** 2))),
+                     'max_error': float(np.max(np.abs(err[:, j]))),
+                     'effort_peak': float(np.max(np.abs(result.applied_effort[:, j])))}
+              for j, name in enumerate(result.joint_names)}
+    out = {'scenario': scenario.to_dict(), 'joints': joints, 'ticks': len(result.stamp_ns)}
+    if args.json:
+        print(json.dumps(out, sort_keys=True))
+    else:
+        for name, row in joints.items():
+            print(f"{name}: rms {row['rms_error']:.5f} rad, max {row['max_error']:.5f} rad, "
+                  f"peak effort {row['effort_peak']:.3f}")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Dispatch to a subcommand; exit code 0 ok, 1 failure, 2 bad arguments."""
+    parser = argparse.ArgumentParser(prog='python -m delay_tools',
+                                     description='Delayed-measurement robot control loop tools.')
+    sub = parser.add_subparsers(dest='command', required=True)
+    run_p = _run_parser(sub)
+    _sim_parser(sub)
+    bench_p = sub.add_parser('bench', help='benchmark: graph steps/s vs the transport floor',
+                             description='Measure lockstep steps/s in-process and multi-process, '
+                             'a bare three-hop ping-pong (the floor), and the offline simulator.')
+    bench_p.add_argument('--steps', type=int, default=3000, help='ticks per measurement')
+    bench_p.add_argument('--repeats', type=int, default=3, help='repetitions (medians reported)')
+    bench_p.add_argument('--json', action='store_true', help='print one JSON object')
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args, _ = parser.parse_known_args(argv)
+    if args.command == 'run':
+        from .launch import run_main
+        return run_main(argv[1:], parser=run_p)
+    args = parser.parse_args(argv)
+    if args.command == 'sim':
+        return _sim_main(args)
+    if args.command == 'bench':
+        from .bench import bench_main
+        return bench_main(args)
+    parser.error(f'unknown command {args.command}')
+    return 2
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,222 @@
+"""The launcher: one experiment end to end as separate ``python -m`` processes.
+
+Starts the recorder, relay, controller and plant (in that order), each with a generated
+``--params-file``; the plant waits for every endpoint to match (no fixed sleeps) and runs the
+scenario in lockstep; the recorder closes the bag once every tick is recorded; the launcher then
+stops every process it started and prints the summary read back from the bag.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+import yaml
+
+from .errors import DelayToolsError, ScenarioError
+from .scenario import Scenario
+
+NODE_MODULES = {
+    'recorder': 'delay_tools.recorder_node',
+    'relay': 'delay_tools.relay_node',
+    'controller': 'delay_controller.controller_node',
+    'plant': 'delay_plant.plant_node',
+}
+
+
+def node_parameters(scenario: Scenario, bag: Path, *, mode: str = 'lockstep',
+                    record: bool = True, manifest: dict[str, Any] | None = None,
+                    overwrite: bool = False) -> dict[str, dict[str, Any]]:
+    """The ROS parameters of every node for ``scenario`` (node name -> parameter dict)."""
+    ctrl = dict(scenario.controller_params)
+    controller = {'controller': scenario.controller, 'model': scenario.model, 'mode': mode,
+                  'use_sim_time': True}
+    for key in ('kp', 'kd'):
+        if key in ctrl:
+            value = ctrl.pop(key)
+            controller[key] = [float(v) for v in value] if isinstance(value, (list, tuple)) \
+                else [float(value)] * len(scenario.initial_position)
+    controller.update(ctrl)
+    plant = {
+        'model': scenario.model, 'mode': mode, 'rate_hz': float(scenario.rate_hz),
+        'substeps': int(scenario.substeps), 'duration': float(scenario.duration),
+        'initial_position': [float(v) for v in scenario.initial_position],
+        'initial_velocity': [float(v) for v in scenario.initial_velocity],
+        'effort_limit': [float(v) for v in scenario.effort_limit],
+        'min_state_subscribers': 2 if record else 1,
+        'min_clock_subscribers': 2 if record else 1,
+    }
+    for key, value in scenario.model_params.items():
+        plant[f'{scenario.model}.{key}'] = float(value)
+    params = {
+        'plant': plant,
+        'relay': {'delay': float(scenario.delay), 'mode': mode, 'use_sim_time': True},
+        'controller': controller,
+    }
+    if record:
+        params['recorder'] = {
+            'output': str(bag), 'overwrite': overwrite, 'use_sim_time': True,
+            'manifest_json': json.dumps(manifest or {}, sort_keys=True),
+        }
+    return params
+
+
+def write_params_file(params: dict[str, dict[str, Any]], path: Path) -> Path:
+    """A ROS 2 params file with one section per node name."""
+    data = {name: {'ros__parameters': values} for name, values in params.items()}
+    path.write_text(yaml.safe_dump(data, sort_keys=True))
+    return path
+
+
+def child_environment() -> dict[str, str]:
+    """The environment of every node process: localhost discovery, the run's domain id."""
+    env = dict(os.environ)
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    env.setdefault('ROS_DOMAIN_ID', str(20 + os.getpid() % 200))
+    env['PYTHONUNBUFFERED'] = '1'
+    return env
+
+
+@dataclass
+class LaunchResult:
+    """Exit codes of the processes, the bag path and the wall time of the whole launch."""
+
+    bag: Path
+    returncodes: dict[str, int | None] = field(default_factory=dict)
+    wall_seconds: float = 0.0
+
+    @property
+    def ok(self) -> bool:
+        return self.returncodes.get('plant') == 0 and self.returncodes.get('recorder', 0) == 0
+
+
+def _stop(proc: subprocess.Popen, timeout: float) -> int | None:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(5)
+    return proc.returncode
+
+
+def launch(scenario: Scenario, bag: Path, *, overwrite: bool = False, record: bool = True,
+           log_stream: Any = None, timeout: float | None = None,
+           manifest: dict[str, Any] | None = None) -> LaunchResult:
+    """Run ``scenario`` through the ROS graph as four processes; the bag goes to ``bag``.
+
+    Raises:
+        ScenarioError: the bag directory exists and ``overwrite`` is false.
+    """
+    bag = Path(bag)
+    if bag.exists() and any(bag.iterdir()) and not overwrite:
+        raise ScenarioError(f'output {bag} exists; choose another --out or pass --overwrite')
+    bag.parent.mkdir(parents=True, exist_ok=True)
+    run_manifest = {'scenario': scenario.to_dict(), 'mode': 'lockstep',
+                    'delay_model': {'kind': 'constant', 'delay': scenario.delay}}
+    run_manifest.update(manifest or {})
+    params = node_parameters(scenario, bag, record=record, manifest=run_manifest,
+                             overwrite=overwrite)
+    env = child_environment()
+    out = log_stream if log_stream is not None else sys.stderr
+    result = LaunchResult(bag)
+    started = time.monotonic()
+    procs: dict[str, subprocess.Popen] = {}
+    limit = timeout if timeout is not None else 120.0 + scenario.ticks / 50.0
+    with tempfile.TemporaryDirectory(prefix='delay_loop_') as tmp:
+        params_file = write_params_file(params, Path(tmp) / 'params.yaml')
+        try:
+            for name in ('recorder', 'relay', 'controller', 'plant'):
+                if name not in params:
+                    continue
+                procs[name] = subprocess.Popen(
+                    [sys.executable, '-m', NODE_MODULES[name], '--ros-args',
+                     '--params-file', str(params_file)],
+                    env=env, stdout=out, stderr=out, stdin=subprocess.DEVNULL)
+            plant = procs['plant']
+            try:
+                plant.wait(limit)
+            except subprocess.TimeoutExpired:
+                print(f'launcher: the plant did not finish within {limit:.0f} s; stopping',
+                      file=sys.stderr)
+            if 'recorder' in procs:
+                recorder = procs['recorder']
+                if plant.returncode == 0:
+                    try:
+                        recorder.wait(30.0)
+                    except subprocess.TimeoutExpired:
+                        print('launcher: the recorder did not close the bag within 30 s',
+                              file=sys.stderr)
+        except KeyboardInterrupt:
+            print('launcher: interrupted, stopping every node', file=sys.stderr)
+        finally:
+            for name in ('plant', 'controller', 'relay', 'recorder'):
+                if name in procs:
+                    result.returncodes[name] = _stop(procs[name], 15.0)
+    result.wall_seconds = time.monotonic() - started
+    return result
+
+
+def default_bag_path(scenario: Scenario, root: Path = Path('runs')) -> Path:
+    """runs/<UTC time>_<controller>_d<delay> (unique per second)."""
+    stamp = time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())
+    return root / f'{stamp}_{scenario.controller}_d{scenario.delay:g}'
+
+
+def run_main(argv: Sequence[str] | None, *, parser: Any) -> int:
+    """``python -m delay_tools run``: see ``--help``."""
+    from .summary import format_summary, summarize
+    args = parser.parse_args(argv)
+    try:
+        scenario = Scenario.from_yaml(args.scenario) if args.scenario else Scenario()
+        changes: dict[str, Any] = {}
+        if args.duration is not None:
+            changes['duration'] = args.duration
+        if args.delay is not None:
+            changes['delay'] = args.delay
+        if args.rate is not None:
+            changes['rate_hz'] = args.rate
+        ctrl = dict(scenario.controller_params)
+        for key in ('kp', 'kd'):
+            value = getattr(args, key)
+            if value is not None:
+                ctrl[key] = [float(v) for v in value.split(',')]
+        if args.reference_time is not None:
+            ctrl['reference_time'] = args.reference_time
+        changes['controller_params'] = ctrl
+        scenario = scenario.replace(**changes)
+        # Validate everything offline before starting processes.
+        from delay_controller.factory import make_law
+        from delay_plant.models import make_model
+        from delay_plant.plant import PlantStepper
+        model = make_model(scenario.model, scenario.model_params)
+        PlantStepper.create(model, rate_hz=scenario.rate_hz, substeps=scenario.substeps,
+                            effort_limit=scenario.effort_limit)
+        make_law(scenario.controller, model, scenario.controller_params)
+        bag = Path(args.out) if args.out else default_bag_path(scenario)
+        print(f'launcher: {scenario.controller} at d = {scenario.delay:g} s for '
+              f'{scenario.duration:g} s (ROS_DOMAIN_ID={child_environment()["ROS_DOMAIN_ID"]}) '
+              f'-> {bag}', file=sys.stderr)
+        result = launch(scenario, bag, overwrite=args.overwrite)
+    except (DelayToolsError, ValueError) as exc:
+        print(f'run: {exc}', file=sys.stderr)
+        return 2
+    if not result.ok:
+        print(f'run: failed, exit codes {result.returncodes}', file=sys.stderr)
+        return 1
+    summary = summarize(bag)
+    summary['launch_wall_seconds'] = result.wall_seconds
+    if args.json:
+        print(json.dumps(summary, sort_keys=True))
+    else:
+        print(format_summary(summary))
+    return 0
