@@ -10,6 +10,7 @@ State layout everywhere: x = [q1, q2, qd1, qd2] (rad, rad/s); input tau = [tau1,
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -120,9 +121,31 @@ def forward_dynamics(
 
 
 def state_derivative(params: Arm2DofParams, x: FloatArray, tau: FloatArray) -> FloatArray:
-    """dx/dt for x = [q, qd], shape (4,)."""
-    qdd = forward_dynamics(params, x[:2], x[2:], tau)
-    return np.concatenate((x[2:], qdd))
+    """dx/dt for x = [q, qd], shape (4,): the integrator's hot path.
+
+    Same equations as :func:`forward_dynamics` (checked against it in the tests), written on
+    scalars with the 2x2 inverse in closed form: about 10x faster than the array form.
+    """
+    p = params
+    q1, q2, w1, w2 = float(x[0]), float(x[1]), float(x[2]), float(x[3])
+    c2 = math.cos(q2)
+    s2 = math.sin(q2)
+    a = p.m2 * p.l1 * p.lc2
+    m22 = p.m2 * p.lc2 * p.lc2 + p.I2
+    m12 = m22 + a * c2
+    m11 = p.m1 * p.lc1 * p.lc1 + p.m2 * (p.l1 * p.l1 + p.lc2 * p.lc2) + p.I1 + p.I2 + \
+        2.0 * a * c2
+    h = -a * s2
+    g = p.g0[1]
+    gx = p.g0[0]
+    c1, s1 = math.cos(q1), math.sin(q1)
+    c12, s12 = math.cos(q1 + q2), math.sin(q1 + q2)
+    g2 = p.m2 * p.lc2 * (g * c12 - gx * s12)
+    g1 = (p.m1 * p.lc1 + p.m2 * p.l1) * (g * c1 - gx * s1) + g2
+    r1 = float(tau[0]) - (h * w2 * w1 + h * (w1 + w2) * w2) - g1
+    r2 = float(tau[1]) - (-h * w1 * w1) - g2
+    det = m11 * m22 - m12 * m12
+    return np.array([w1, w2, (m22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det])
 
 
 def com_positions(params: Arm2DofParams, q: ArrayLike) -> FloatArray:

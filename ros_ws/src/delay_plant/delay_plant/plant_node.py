@@ -106,6 +106,7 @@ class PlantNode(Node):
         self.awaiting = False
         self.deadline = 0.0
         self.started_wall = 0.0
+        self.wall_seconds = 0.0
         self.rejected = 0
         self.published = 0
         self.finished: Future = Future()
@@ -262,10 +263,11 @@ class PlantNode(Node):
         if self.finished.done():
             return
         wall = time.monotonic() - self.started_wall
+        self.wall_seconds = wall
         self._publish_diagnostics(DiagnosticStatus.OK, 'finished')
         self.get_logger().info(
-            f'finished: {self.published} ticks, {self.tick} periods in {wall:.2f} s wall '
-            f'({self.published / max(wall, 1e-9):.0f} steps/s, real-time factor '
+            f'finished: {self.published} ticks, {self.tick} periods in {wall:.3f} s wall '
+            f'({self.published / max(wall, 1e-9):.1f} steps/s, real-time factor '
             f'{self._t_ns() * 1e-9 / max(wall, 1e-9):.2f}), {self.rejected} commands rejected')
         self.finished.set_result(True)
 

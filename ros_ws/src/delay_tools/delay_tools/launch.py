@@ -37,8 +37,7 @@ def node_parameters(scenario: Scenario, bag: Path, *, mode: str = 'lockstep',
                     overwrite: bool = False) -> dict[str, dict[str, Any]]:
     """The ROS parameters of every node for ``scenario`` (node name -> parameter dict)."""
     ctrl = dict(scenario.controller_params)
-    controller = {'controller': scenario.controller, 'model': scenario.model, 'mode': mode,
-                  'use_sim_time': True}
+    controller = {'controller': scenario.controller, 'model': scenario.model, 'mode': mode}
     for key in ('kp', 'kd'):
         if key in ctrl:
             value = ctrl.pop(key)
@@ -58,12 +57,12 @@ def node_parameters(scenario: Scenario, bag: Path, *, mode: str = 'lockstep',
         plant[f'{scenario.model}.{key}'] = float(value)
     params = {
         'plant': plant,
-        'relay': {'delay': float(scenario.delay), 'mode': mode, 'use_sim_time': True},
+        'relay': {'delay': float(scenario.delay), 'mode': mode, },
         'controller': controller,
     }
     if record:
         params['recorder'] = {
-            'output': str(bag), 'overwrite': overwrite, 'use_sim_time': True,
+            'output': str(bag), 'overwrite': overwrite,
             'manifest_json': json.dumps(manifest or {}, sort_keys=True),
         }
     return params

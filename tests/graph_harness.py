@@ -1,0 +1,71 @@
+"""Run the four nodes of the loop in this process (real rclpy, real DDS) for the graph tests."""
+
+from __future__ import annotations
+
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+from rclpy.executors import Executor, SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
+from rclpy.parameter import Parameter
+
+from delay_controller.controller_node import ControllerNode
+from delay_plant.plant_node import PlantNode
+from delay_tools.launch import node_parameters
+from delay_tools.recorder_node import RecorderNode
+from delay_tools.relay_node import RelayNode
+from delay_tools.scenario import Scenario
+
+NODE_CLASSES = {'plant': PlantNode, 'relay': RelayNode, 'controller': ControllerNode,
+                'recorder': RecorderNode}
+
+
+def overrides(values: dict[str, Any]) -> list[Parameter]:
+    return [Parameter(name, value=value) for name, value in values.items()]
+
+
+def spin_until(executor: Executor, future: Any, timeout: float) -> None:
+    end = time.monotonic() + timeout
+    while not future.done():
+        if time.monotonic() > end:
+            raise TimeoutError(f'graph did not finish within {timeout} s')
+        executor.spin_once(timeout_sec=0.05)
+
+
+def run_graph(context: Any, scenario: Scenario, bag: Path, *,
+              node_classes: dict[str, type] | None = None,
+              separate: tuple[str, ...] = (),
+              timeout: float = 120.0) -> dict[str, Any]:
+    """Build plant, relay, controller, recorder from the launcher's parameters and run them.
+
+    ``node_classes`` replaces node classes (e.g. a slowed-down controller); ``separate`` names
+    nodes spun by their own SingleThreadedExecutor in a background thread (so deliveries to them
+    interleave differently from run to run). Returns the nodes.
+    """
+    classes = {**NODE_CLASSES, **(node_classes or {})}
+    params = node_parameters(scenario, bag)
+    params['recorder']['message_info'] = False  # the EventsExecutor cannot deliver message info
+    nodes = {name: classes[name](context=context, parameter_overrides=overrides(values))
+             for name, values in params.items()}
+    executor = EventsExecutor(context=context)
+    side = SingleThreadedExecutor(context=context)
+    for name, node in nodes.items():
+        (side if name in separate else executor).add_node(node)
+    thread = threading.Thread(target=side.spin, daemon=True) if separate else None
+    if thread is not None:
+        thread.start()
+    try:
+        spin_until(executor, nodes['plant'].finished, timeout)
+        spin_until(executor, nodes['recorder'].finished, 30.0)
+        nodes['recorder'].verify()
+    finally:
+        nodes['recorder'].close()
+        executor.shutdown()
+        side.shutdown()
+        if thread is not None:
+            thread.join(5.0)
+        for node in nodes.values():
+            node.destroy_node()
+    return nodes

@@ -1,0 +1,117 @@
+"""The loop's four nodes in one process over real DDS: bag == offline simulator, determinism."""
+
+from __future__ import annotations
+
+import random
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from delay_controller.controller_node import ControllerNode
+from delay_tools.bagread import read_messages
+from delay_tools.scenario import Scenario
+from delay_tools.signals import load_signals
+from delay_tools.simulator import simulate
+
+from graph_harness import run_graph
+
+pytestmark = [pytest.mark.graph, pytest.mark.timeout(300)]
+
+SCENARIO = Scenario(duration=2.0, delay=0.1)
+TICK_TOPICS = ('/clock', '/joint_states', '/joint_states/delayed', '/joint_command', '/reference')
+
+
+def message_data(bag: Path) -> dict[str, list[bytes]]:
+    """Per topic, the CDR bytes of every message in order (/diagnostics holds wall times)."""
+    out: dict[str, list[bytes]] = {}
+    for msg in read_messages(bag):
+        if msg.topic != '/diagnostics':
+            out.setdefault(msg.topic, []).append(bytes(msg.data))
+    return out
+
+
+@pytest.fixture(scope='module')
+def graph_bag(tmp_path_factory) -> Path:
+    import rclpy
+    bag = tmp_path_factory.mktemp('graph') / 'run_a'
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        nodes = run_graph(context, SCENARIO, bag)
+        assert nodes['plant'].finished.result() is True, nodes['plant'].error
+        assert nodes['recorder'].check['ok'], nodes['recorder'].check
+    finally:
+        rclpy.try_shutdown(context=context)
+    return bag
+
+
+def test_bag_counts_one_message_per_tick(graph_bag: Path) -> None:
+    signals = load_signals(graph_bag)
+    ticks = SCENARIO.ticks + 1
+    for topic in TICK_TOPICS:
+        assert signals.counts[topic] == ticks, topic
+    assert signals.plant_diagnostics['message'] == 'finished'
+    assert int(signals.plant_diagnostics['ticks_published']) == ticks
+
+
+def test_bag_equals_offline_simulation(graph_bag: Path) -> None:
+    sim = simulate(SCENARIO)
+    signals = load_signals(graph_bag)
+    states = signals.series['/joint_states']
+    np.testing.assert_array_equal(states.stamp_ns, sim.stamp_ns)
+    np.testing.assert_allclose(states.position, sim.position, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(states.velocity, sim.velocity, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(states.effort, sim.applied_effort, rtol=0, atol=1e-9)
+    delayed = signals.series['/joint_states/delayed']
+    np.testing.assert_array_equal(delayed.stamp_ns, sim.delayed_stamp_ns)
+    np.testing.assert_allclose(delayed.position, sim.delayed_position, rtol=0, atol=1e-9)
+    command = signals.series['/joint_command']
+    np.testing.assert_array_equal(command.stamp_ns, sim.stamp_ns)
+    np.testing.assert_allclose(command.effort, sim.command, rtol=0, atol=1e-9)
+    reference = signals.series['/reference']
+    np.testing.assert_allclose(reference.position, sim.reference_position, rtol=0, atol=1e-12)
+    # The run is not trivial: the arm moved and the relay really delayed.
+    assert np.ptp(states.position[:, 0]) > 0.5
+    lag = states.stamp_ns - delayed.stamp_ns
+    assert lag[-1] == SCENARIO.delay_ns
+
+
+def test_delayed_stamps_lag_by_exactly_d(graph_bag: Path) -> None:
+    delayed = load_signals(graph_bag).series['/joint_states/delayed']
+    ticks = np.arange(SCENARIO.ticks + 1) * 1_000_000
+    expected = np.maximum(ticks - SCENARIO.delay_ns, 0)
+    np.testing.assert_array_equal(delayed.stamp_ns, expected)
+
+
+class JitteryController(ControllerNode):
+    """A controller whose callbacks sleep at random: deliveries interleave differently."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self._rng = random.Random()
+
+    def _on_clock(self, msg) -> None:
+        if self._rng.random() < 0.05:
+            time.sleep(self._rng.random() * 0.003)
+        super()._on_clock(msg)
+
+    def _on_delayed(self, msg) -> None:
+        if self._rng.random() < 0.05:
+            time.sleep(self._rng.random() * 0.003)
+        super()._on_delayed(msg)
+
+
+def test_rerun_is_bit_identical_even_with_perturbed_timing(graph_bag: Path, tmp_path: Path,
+                                                           ros_context) -> None:
+    bag_b = tmp_path / 'run_b'
+    nodes = run_graph(ros_context, SCENARIO, bag_b, node_classes={'controller': JitteryController},
+                      separate=('controller',))
+    assert nodes['plant'].finished.result() is True, nodes['plant'].error
+    a = message_data(graph_bag)
+    b = message_data(bag_b)
+    assert sorted(a) == sorted(b)
+    for topic in a:
+        assert len(a[topic]) == len(b[topic]), topic
+        assert a[topic] == b[topic], f'{topic} differs between the two runs'
