@@ -40,10 +40,11 @@ def _sim_main(args: argparse.Namespace) -> int:
     import numpy as np
 
     from .errors import DelayToolsError
+    from .launch import default_scenario
     from .scenario import Scenario
     from .simulator import simulate
     try:
-        scenario = Scenario.from_yaml(args.scenario) if args.scenario else Scenario()
+        scenario = Scenario.from_yaml(args.scenario) if args.scenario else default_scenario()
         changes = {k: v for k, v in (('duration', args.duration), ('delay', args.delay))
                    if v is not None}
         scenario = scenario.replace(**changes)

@@ -165,6 +165,12 @@ def launch(scenario: Scenario, bag: Path, *, overwrite: bool = False, record: bo
     return result
 
 
+def default_scenario() -> Scenario:
+    """The default experiment, from the package's ``config/default.yaml``."""
+    from importlib.resources import files
+    return Scenario.from_yaml(Path(str(files('delay_tools') / 'config' / 'default.yaml')))
+
+
 def default_bag_path(scenario: Scenario, root: Path = Path('runs')) -> Path:
     """runs/<UTC time>_<controller>_d<delay> (unique per second)."""
     stamp = time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())
@@ -176,7 +182,7 @@ def run_main(argv: Sequence[str] | None, *, parser: Any) -> int:
     from .summary import format_summary, summarize
     args = parser.parse_args(argv)
     try:
-        scenario = Scenario.from_yaml(args.scenario) if args.scenario else Scenario()
+        scenario = Scenario.from_yaml(args.scenario) if args.scenario else default_scenario()
         changes: dict[str, Any] = {}
         if args.duration is not None:
             changes['duration'] = args.duration
