@@ -13,16 +13,19 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import sys
+import threading
 import time
 from typing import Any, Sequence
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
+from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
 from delay_plant.ros_common import loop_qos, set_ros_environment_defaults, steady_clock
@@ -94,6 +97,7 @@ class RecorderNode(Node):
         depth_yaml = qos_yaml(reliability='reliable', durability='transient_local',
                               history='keep_last', depth=int(gp('qos_depth').value))
         self.subs: dict[str, Any] = {}
+        self.received = 0
         for topic, msgtype in LOOP_TOPICS.items():
             self.writer.add_topic(topic, msgtype, offered_qos_profiles=depth_yaml)
         self.expected_ticks: int | None = None
@@ -126,6 +130,7 @@ class RecorderNode(Node):
 
     def _store(self, topic: str, data: bytes, received: int, source: int) -> None:
         self.writer.write(topic, data, received, source)
+        self.received += 1
         if topic == '/diagnostics':
             self._on_diagnostics(data)
 
@@ -192,15 +197,39 @@ class RecorderNode(Node):
         self.writer.close()
 
 
+def drain(executor: SingleThreadedExecutor, node: RecorderNode, *, quiet: float = 0.3,
+          limit: float = 10.0) -> None:
+    """Keep taking messages until none arrived for ``quiet`` seconds (at most ``limit``)."""
+    start = last_change = time.monotonic()
+    last = node.received
+    while time.monotonic() - last_change < quiet and time.monotonic() - start < limit:
+        executor.spin_once(timeout_sec=0.05)
+        if node.received != last:
+            last = node.received
+            last_change = time.monotonic()
+
+
 def main(args: Sequence[str] | None = None) -> int:
-    """Entry point: ``python -m delay_tools.recorder_node --ros-args -p output:=runs/x``."""
+    """Entry point: ``python -m delay_tools.recorder_node --ros-args -p output:=runs/x``.
+
+    SIGINT and SIGTERM do not tear the context down at once: the recorder first takes every
+    message already delivered to its subscriptions, then checks the counts and closes the bag.
+    """
     set_ros_environment_defaults()
-    rclpy.init(args=args)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, lambda *_: stop.set())
     node = None
+    executor = None
     ok = False
     try:
         node = RecorderNode()
-        rclpy.spin_until_future_complete(node, node.finished)
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while not node.finished.done() and not stop.is_set():
+            executor.spin_once(timeout_sec=0.05)
+        drain(executor, node, limit=float(node.get_parameter('drain_timeout').value))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except DelayToolsError as exc:
@@ -212,6 +241,8 @@ def main(args: Sequence[str] | None = None) -> int:
                 ok = node.verify()
             finally:
                 node.close()
+                if executor is not None:
+                    executor.shutdown()
                 node.destroy_node()
         rclpy.try_shutdown()
     return 0 if ok else 1
