@@ -155,3 +155,21 @@ def test_fast_state_derivative_equals_the_array_form() -> None:
     tau = np.array([2.0, -1.0])
     np.testing.assert_allclose(arm2dof.state_derivative(odd, x, tau)[2:],
                                arm2dof.forward_dynamics(odd, x[:2], x[2:], tau), rtol=1e-12)
+
+
+def test_scalar_inverse_dynamics_equals_the_matrix_form() -> None:
+    for q, qd in zip(STATES, VELOCITIES):
+        qdd = RNG.normal(size=2)
+        expected = arm2dof.mass_matrix(P, q) @ qdd + arm2dof.coriolis_matrix(P, q, qd) @ qd + \
+            arm2dof.gravity_torque(P, q)
+        np.testing.assert_allclose(arm2dof.inverse_dynamics(P, q, qd, qdd), expected,
+                                   rtol=1e-13, atol=1e-12)
+
+
+def test_scalar_rk4_path_equals_the_array_path() -> None:
+    model = make_model('arm2dof')
+    x0 = np.array([0.1, -0.7, 0.3, 2.0])
+    tau = np.array([3.0, -1.5])
+    fast = rk4_step(model.derivative, 0.2, x0, tau, 1e-3, substeps=3, scalar=True)
+    slow = rk4_step(model.derivative, 0.2, x0, tau, 1e-3, substeps=3)
+    np.testing.assert_allclose(fast, slow, rtol=0, atol=1e-15)

@@ -10,6 +10,7 @@ the latest /clock time.
 
 from __future__ import annotations
 
+import math
 import sys
 from collections import deque
 from typing import Any, Deque, Sequence
@@ -39,18 +40,20 @@ def parse_joint_state(msg: JointState, joint_names: list[str]) -> Measurement:
     """
     n = len(joint_names)
     names = list(msg.name)
-    if sorted(names) != sorted(joint_names) or len(names) != n:
-        raise LawError(f'joint names {names} do not match the model\'s {joint_names}')
-    if len(msg.position) != n or len(msg.velocity) != n:
-        raise LawError(f'position/velocity need {n} entries, got {len(msg.position)} and '
-                       f'{len(msg.velocity)}')
-    order = [names.index(j) for j in joint_names]
-    position = np.asarray(msg.position, dtype=np.float64)[order]
-    velocity = np.asarray(msg.velocity, dtype=np.float64)[order]
-    if not (np.all(np.isfinite(position)) and np.all(np.isfinite(velocity))):
-        raise LawError(f'non-finite state: position {position.tolist()}, '
-                       f'velocity {velocity.tolist()}')
-    return Measurement(ns_from_stamp(msg.header.stamp), position, velocity)
+    position = list(msg.position)
+    velocity = list(msg.velocity)
+    if len(position) != n or len(velocity) != n:
+        raise LawError(f'position/velocity need {n} entries, got {len(position)} and '
+                       f'{len(velocity)}')
+    if names != joint_names:
+        if sorted(names) != sorted(joint_names) or len(names) != n:
+            raise LawError(f'joint names {names} do not match the model\'s {joint_names}')
+        order = [names.index(j) for j in joint_names]
+        position = [position[i] for i in order]
+        velocity = [velocity[i] for i in order]
+    if not all(math.isfinite(v) for v in position + velocity):
+        raise LawError(f'non-finite state: position {position}, velocity {velocity}')
+    return Measurement(ns_from_stamp(msg.header.stamp), np.array(position), np.array(velocity))
 
 
 class ControllerNode(Node):

@@ -66,14 +66,35 @@ def _q(q: ArrayLike) -> FloatArray:
     return arr
 
 
+def _mass_terms(p: Arm2DofParams, c2: float) -> tuple[float, float, float]:
+    """(m11, m12, m22) of M(q) for cos(q2) = c2: the one place the inertia formula lives."""
+    a = p.m2 * p.l1 * p.lc2
+    m22 = p.m2 * p.lc2 * p.lc2 + p.I2
+    m12 = m22 + a * c2
+    m11 = p.m1 * p.lc1 * p.lc1 + p.m2 * (p.l1 * p.l1 + p.lc2 * p.lc2) + p.I1 + p.I2 + 2.0 * a * c2
+    return m11, m12, m22
+
+
+def _coriolis_terms(p: Arm2DofParams, s2: float, w1: float, w2: float) -> tuple[float, float]:
+    """C(q, qd) qd for sin(q2) = s2 and joint rates (w1, w2), N m."""
+    h = -p.m2 * p.l1 * p.lc2 * s2
+    return h * w2 * w1 + h * (w1 + w2) * w2, -h * w1 * w1
+
+
+def _gravity_terms(p: Arm2DofParams, q1: float, q2: float) -> tuple[float, float]:
+    """g(q) = dU/dq for U = sum m_i g0^T p_i (both in-plane components of g0), N m."""
+    g, gx = p.g0[1], p.g0[0]
+    c1, s1 = math.cos(q1), math.sin(q1)
+    c12, s12 = math.cos(q1 + q2), math.sin(q1 + q2)
+    g2 = p.m2 * p.lc2 * (g * c12 - gx * s12)
+    g1 = (p.m1 * p.lc1 + p.m2 * p.l1) * (g * c1 - gx * s1) + g2
+    return g1, g2
+
+
 def mass_matrix(params: Arm2DofParams, q: ArrayLike) -> FloatArray:
     """Joint-space inertia M(q), shape (2, 2), kg m^2."""
     q = _q(q)
-    p = params
-    c2 = np.cos(q[1])
-    m11 = p.m1 * p.lc1**2 + p.m2 * (p.l1**2 + p.lc2**2 + 2.0 * p.l1 * p.lc2 * c2) + p.I1 + p.I2
-    m12 = p.m2 * (p.lc2**2 + p.l1 * p.lc2 * c2) + p.I2
-    m22 = p.m2 * p.lc2**2 + p.I2
+    m11, m12, m22 = _mass_terms(params, math.cos(q[1]))
     return np.array([[m11, m12], [m12, m22]])
 
 
@@ -81,40 +102,33 @@ def coriolis_matrix(params: Arm2DofParams, q: ArrayLike, qd: ArrayLike) -> Float
     """Coriolis/centrifugal matrix C(q, qd) (Christoffel form, M' - 2C skew), shape (2, 2)."""
     q = _q(q)
     qd = _q(qd)
-    h = -params.m2 * params.l1 * params.lc2 * np.sin(q[1])
+    h = -params.m2 * params.l1 * params.lc2 * math.sin(q[1])
     return np.array([[h * qd[1], h * (qd[0] + qd[1])], [-h * qd[0], 0.0]])
 
 
 def gravity_torque(params: Arm2DofParams, q: ArrayLike) -> FloatArray:
     """Gravity torque g(q) = dU/dq, shape (2,), N m."""
     q = _q(q)
-    p = params
-    g = p.gravity_y
-    c1 = np.cos(q[0])
-    c12 = np.cos(q[0] + q[1])
-    # The x component of g0 would act through -sin terms; include it for generality.
-    gx = float(p.g0[0])
-    s1 = np.sin(q[0])
-    s12 = np.sin(q[0] + q[1])
-    g1 = (p.m1 * p.lc1 + p.m2 * p.l1) * (g * c1 - gx * s1) + p.m2 * p.lc2 * (g * c12 - gx * s12)
-    g2 = p.m2 * p.lc2 * (g * c12 - gx * s12)
-    return np.array([g1, g2])
+    return np.array(_gravity_terms(params, float(q[0]), float(q[1])))
 
 
 def inverse_dynamics(
     params: Arm2DofParams, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike
 ) -> FloatArray:
-    """Torque tau = M(q) qdd + C(q, qd) qd + g(q), shape (2,), N m."""
-    qdd = _q(qdd)
-    qd_arr = _q(qd)
-    return mass_matrix(params, q) @ qdd + coriolis_matrix(params, q, qd_arr) @ qd_arr + \
-        gravity_torque(params, q)
+    """Torque tau = M(q) qdd + C(q, qd) qd + g(q), shape (2,), N m (scalar fast path)."""
+    q1, q2 = float(q[0]), float(q[1])  # type: ignore[index]
+    w1, w2 = float(qd[0]), float(qd[1])  # type: ignore[index]
+    a1, a2 = float(qdd[0]), float(qdd[1])  # type: ignore[index]
+    m11, m12, m22 = _mass_terms(params, math.cos(q2))
+    c1, c2 = _coriolis_terms(params, math.sin(q2), w1, w2)
+    g1, g2 = _gravity_terms(params, q1, q2)
+    return np.array([m11 * a1 + m12 * a2 + c1 + g1, m12 * a1 + m22 * a2 + c2 + g2])
 
 
 def forward_dynamics(
     params: Arm2DofParams, q: ArrayLike, qd: ArrayLike, tau: ArrayLike
 ) -> FloatArray:
-    """Joint acceleration qdd = M^-1 (tau - C qd - g), shape (2,), rad/s^2."""
+    """Joint acceleration qdd = M^-1 (tau - C qd - g), shape (2,), rad/s^2 (linear solve)."""
     qd_arr = _q(qd)
     rhs = _q(tau) - coriolis_matrix(params, q, qd_arr) @ qd_arr - gravity_torque(params, q)
     return np.linalg.solve(mass_matrix(params, q), rhs)
@@ -123,29 +137,34 @@ def forward_dynamics(
 def state_derivative(params: Arm2DofParams, x: FloatArray, tau: FloatArray) -> FloatArray:
     """dx/dt for x = [q, qd], shape (4,): the integrator's hot path.
 
-    Same equations as :func:`forward_dynamics` (checked against it in the tests), written on
-    scalars with the 2x2 inverse in closed form: about 10x faster than the array form.
+    Same equations as :func:`forward_dynamics` (checked against it in the tests), on scalars
+    with the 2x2 inverse in closed form: about 10x faster than the array form.
     """
-    p = params
     q1, q2, w1, w2 = float(x[0]), float(x[1]), float(x[2]), float(x[3])
-    c2 = math.cos(q2)
-    s2 = math.sin(q2)
-    a = p.m2 * p.l1 * p.lc2
-    m22 = p.m2 * p.lc2 * p.lc2 + p.I2
-    m12 = m22 + a * c2
-    m11 = p.m1 * p.lc1 * p.lc1 + p.m2 * (p.l1 * p.l1 + p.lc2 * p.lc2) + p.I1 + p.I2 + \
-        2.0 * a * c2
-    h = -a * s2
-    g = p.g0[1]
-    gx = p.g0[0]
-    c1, s1 = math.cos(q1), math.sin(q1)
-    c12, s12 = math.cos(q1 + q2), math.sin(q1 + q2)
-    g2 = p.m2 * p.lc2 * (g * c12 - gx * s12)
-    g1 = (p.m1 * p.lc1 + p.m2 * p.l1) * (g * c1 - gx * s1) + g2
-    r1 = float(tau[0]) - (h * w2 * w1 + h * (w1 + w2) * w2) - g1
-    r2 = float(tau[1]) - (-h * w1 * w1) - g2
+    m11, m12, m22 = _mass_terms(params, math.cos(q2))
+    c1, c2 = _coriolis_terms(params, math.sin(q2), w1, w2)
+    g1, g2 = _gravity_terms(params, q1, q2)
+    r1 = float(tau[0]) - c1 - g1
+    r2 = float(tau[1]) - c2 - g2
     det = m11 * m22 - m12 * m12
-    return np.array([w1, w2, (m22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det])
+    return np.array(state_derivative_scalar_tail(w1, w2, m11, m12, m22, r1, r2, det))
+
+
+def state_derivative_scalar_tail(w1: float, w2: float, m11: float, m12: float, m22: float,
+                                 r1: float, r2: float, det: float) -> list[float]:
+    """[qd, M^-1 r] from the scalar terms (shared by the array and list forms)."""
+    return [w1, w2, (m22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det]
+
+
+def state_derivative_list(params: Arm2DofParams, x: list[float], tau: FloatArray) -> list[float]:
+    """:func:`state_derivative` on a list state, returning a list (the integrator's scalar path)."""
+    q1, q2, w1, w2 = x
+    m11, m12, m22 = _mass_terms(params, math.cos(q2))
+    c1, c2 = _coriolis_terms(params, math.sin(q2), w1, w2)
+    g1, g2 = _gravity_terms(params, q1, q2)
+    r1 = float(tau[0]) - c1 - g1
+    r2 = float(tau[1]) - c2 - g2
+    return state_derivative_scalar_tail(w1, w2, m11, m12, m22, r1, r2, m11 * m22 - m12 * m12)
 
 
 def com_positions(params: Arm2DofParams, q: ArrayLike) -> FloatArray:

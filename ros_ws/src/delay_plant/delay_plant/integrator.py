@@ -21,6 +21,7 @@ def rk4_step(
     dt: float,
     *,
     substeps: int = 1,
+    scalar: bool = False,
 ) -> NDArray[np.float64]:
     """Advance ``x`` from ``t`` to ``t + dt`` with classic RK4, input ``u`` held constant.
 
@@ -31,6 +32,9 @@ def rk4_step(
         u: input held over the whole period, shape (n,).
         dt: period in s (> 0).
         substeps: number of equal RK4 sub-steps inside the period (>= 1).
+        scalar: ``f`` accepts the state as a list of floats and returns a sequence of floats;
+            the stages are then computed on Python floats (several times faster for the few
+            states of a robot than numpy's per-call overhead), with identical arithmetic.
 
     Returns:
         The state at ``t + dt``, a new array of the same shape as ``x``.
@@ -43,6 +47,8 @@ def rk4_step(
     if substeps < 1:
         raise ModelError(f'substeps must be >= 1, got {substeps!r}')
     h = dt / substeps
+    if scalar:
+        return _rk4_scalar(f, t, x, u, h, substeps)
     state = np.array(x, dtype=np.float64, copy=True)
     time = t
     for _ in range(substeps):
@@ -53,3 +59,19 @@ def rk4_step(
         state = state + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
         time = t + h * (_ + 1)
     return state
+
+
+def _rk4_scalar(f: Callable, t: float, x: NDArray[np.float64], u: NDArray[np.float64], h: float,
+                substeps: int) -> NDArray[np.float64]:
+    state = [float(v) for v in x]
+    half = 0.5 * h
+    sixth = h / 6.0
+    for i in range(substeps):
+        time = t + h * i
+        k1 = f(time, state, u)
+        k2 = f(time + half, [a + half * b for a, b in zip(state, k1)], u)
+        k3 = f(time + half, [a + half * b for a, b in zip(state, k2)], u)
+        k4 = f(time + h, [a + h * b for a, b in zip(state, k3)], u)
+        state = [a + sixth * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+                 for a, b1, b2, b3, b4 in zip(state, k1, k2, k3, k4)]
+    return np.array(state)

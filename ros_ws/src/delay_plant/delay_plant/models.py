@@ -32,8 +32,12 @@ class Arm2DofPlant:
     params: arm2dof.Arm2DofParams = arm2dof.Arm2DofParams()
     name: str = 'arm2dof'
     joint_names: tuple[str, ...] = arm2dof.JOINT_NAMES
+    #: derivative() accepts a list state and returns a list (see integrator.rk4_step(scalar=)).
+    scalar_state: bool = True
 
     def derivative(self, t: float, x: FloatArray, u: FloatArray) -> FloatArray:
+        if isinstance(x, list):
+            return arm2dof.state_derivative_list(self.params, x, u)  # type: ignore[return-value]
         return arm2dof.state_derivative(self.params, x, u)
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -65,19 +66,33 @@ class PlantStepper:
         return cls(model, period_ns_from_rate(rate_hz), int(substeps), limit)
 
     @property
+    def limits(self) -> tuple[float, ...]:
+        """The effort limits as floats (cached: this is on the loop's hot path)."""
+        cached = self.__dict__.get('_limits')
+        if cached is None:
+            cached = tuple(float(v) for v in self.effort_limit)
+            object.__setattr__(self, '_limits', cached)
+        return cached
+
+    @property
     def n_joints(self) -> int:
         return len(self.model.joint_names)
 
     def saturate(self, effort: ArrayLike) -> FloatArray:
         """Clip a commanded effort to the limits; rejects wrong shapes and non-finite values."""
-        arr = np.asarray(effort, dtype=np.float64)
-        if arr.shape != (self.n_joints,):
-            raise CommandError(f'effort must have {self.n_joints} entries, got shape {arr.shape}')
-        if not np.all(np.isfinite(arr)):
-            raise CommandError(f'effort must be finite, got {arr.tolist()}')
-        return np.clip(arr, -self.effort_limit, self.effort_limit)
+        try:
+            values = [float(v) for v in effort]  # type: ignore[union-attr]
+        except TypeError:
+            raise CommandError(f'effort must be a sequence of {self.n_joints} numbers, '
+                               f'got {effort!r}') from None
+        if len(values) != self.n_joints:
+            raise CommandError(f'effort must have {self.n_joints} entries, got {len(values)}')
+        if not all(math.isfinite(v) for v in values):
+            raise CommandError(f'effort must be finite, got {values}')
+        return np.array([min(max(v, -lim), lim) for v, lim in zip(values, self.limits)])
 
     def step(self, t_ns: int, state: FloatArray, applied_effort: FloatArray) -> FloatArray:
         """State at ``t_ns + period_ns`` from ``state`` at ``t_ns`` with the (saturated) effort held."""
         return rk4_step(self.model.derivative, ns_to_s(t_ns), state, applied_effort,
-                        ns_to_s(self.period_ns), substeps=self.substeps)
+                        ns_to_s(self.period_ns), substeps=self.substeps,
+                        scalar=bool(getattr(self.model, 'scalar_state', False)))

@@ -179,21 +179,21 @@ class PlantNode(Node):
         self.deadline = time.monotonic() + self.command_timeout
 
     # -- commands ------------------------------------------------------------------------------
-    def _parse_command(self, msg: JointState) -> tuple[int, np.ndarray]:
+    def _parse_command(self, msg: JointState) -> tuple[int, list[float]]:
         n = self.stepper.n_joints
         names = list(msg.name)
-        if len(msg.effort) != n:
-            raise CommandError(f'/joint_command effort has {len(msg.effort)} entries, expected {n}')
-        effort = np.asarray(msg.effort, dtype=np.float64)
-        if names and names != self.joint_names:
+        effort = list(msg.effort)
+        if not names:
+            raise CommandError('/joint_command has no joint names')
+        if len(effort) != n:
+            raise CommandError(f'/joint_command effort has {len(effort)} entries, expected {n}')
+        if names != self.joint_names:
             if sorted(names) != sorted(self.joint_names) or len(names) != n:
                 raise CommandError(f'/joint_command names {names} do not match the model\'s '
                                    f'{self.joint_names}')
-            effort = effort[[names.index(j) for j in self.joint_names]]
-        if not names:
-            raise CommandError('/joint_command has no joint names')
-        if not np.all(np.isfinite(effort)):
-            raise CommandError(f'/joint_command effort is not finite: {effort.tolist()}')
+            effort = [effort[names.index(j)] for j in self.joint_names]
+        if not all(math.isfinite(v) for v in effort):
+            raise CommandError(f'/joint_command effort is not finite: {effort}')
         return ns_from_stamp(msg.header.stamp), effort
 
     def _on_command(self, msg: JointState) -> None:
