@@ -117,3 +117,44 @@ def test_silent_controller_is_named_after_the_timeout(ros_context) -> None:
         executor.shutdown()
         plant.destroy_node()
         peer.destroy_node()
+
+
+def test_ros2_control_style_effort_array_is_length_checked_and_applied(ros_context) -> None:
+    import rclpy
+    from std_msgs.msg import Float64MultiArray
+    plant = PlantNode(context=ros_context, parameter_overrides=[
+        Parameter('duration', value=0.002), Parameter('min_clock_subscribers', value=0),
+        Parameter('effort_joint_order', value=['joint2', 'joint1'])])
+    peer = rclpy.create_node('test_peer4', context=ros_context)
+    states: list[JointState] = []
+    peer.create_subscription(JointState, '/joint_states', states.append, loop_qos())
+    peer.create_publisher(JointState, '/joint_command', loop_qos())  # lockstep needs one
+    pub = peer.create_publisher(Float64MultiArray, '/effort_controller/commands', loop_qos())
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(plant)
+    executor.add_node(peer)
+
+    def spin_for(seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.01)
+
+    try:
+        end = time.monotonic() + 30
+        while not states and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+        end = time.monotonic() + 10
+        while pub.get_subscription_count() < 1 and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+        pub.publish(Float64MultiArray(data=[1.0, 2.0, 3.0]))
+        pub.publish(Float64MultiArray(data=[math.nan, 2.0]))
+        spin_for(0.5)
+        assert plant.rejected == 2 and plant.tick == 0
+        pub.publish(Float64MultiArray(data=[-1.0, 12.0]))  # joint2, joint1
+        spin_for(0.5)
+        assert plant.tick == 1
+        assert list(plant.applied) == [12.0, -1.0]
+    finally:
+        executor.shutdown()
+        plant.destroy_node()
+        peer.destroy_node()

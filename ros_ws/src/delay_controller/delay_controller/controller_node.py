@@ -17,6 +17,7 @@ from typing import Any, Deque, Sequence
 
 import numpy as np
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -24,7 +25,8 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from delay_plant.models import make_model
-from delay_plant.ros_common import loop_qos, ns_from_stamp, set_ros_environment_defaults, \
+from delay_plant.ros_common import diagnostic_array, loop_qos, ns_from_stamp, \
+    set_ros_environment_defaults, \
     stamp_from_ns, steady_clock
 
 from .errors import ControllerError, LawError
@@ -103,6 +105,8 @@ class ControllerNode(Node):
                                                   self._on_delayed, self.qos)
         self.command_pub = None
         self.reference_pub = None
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', self.qos)
+        self.create_timer(1.0, self._publish_status, clock=steady_clock())
         # Publishers appear only once our inputs are matched: the plant waits for the
         # /joint_command publisher, so tick 0 cannot start before this node can hear it.
         self._ready_timer = self.create_timer(0.01, self._create_outputs_when_matched,
@@ -116,6 +120,13 @@ class ControllerNode(Node):
         self.command_pub = self.create_publisher(JointState, '/joint_command', self.qos)
         self.get_logger().info(f'{self.law.name} ready ({self.mode})')
         self._drain()
+
+    def _publish_status(self) -> None:
+        self.diag_pub.publish(diagnostic_array('controller', 'running' if self.command_pub
+                                               else 'waiting for inputs', {
+            'answered': self.answered, 'rejected': self.rejected,
+            'queued_ticks': len(self.ticks), 'queued_samples': len(self.samples),
+            'law': self.law.name}))
 
     def _on_clock(self, msg: Clock) -> None:
         t_ns = ns_from_stamp(msg.clock)

@@ -27,6 +27,7 @@ from rclpy.node import Node
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
 
 from .errors import CommandError, PlantError
 from .models import make_model
@@ -75,6 +76,9 @@ class PlantNode(Node):
         p('min_clock_subscribers', 1, _descriptor(
             'matched /clock subscriptions required before tick 0', int_range=(0, 100)))
         p('qos_depth', 1000, _descriptor('history depth of the loop topics', int_range=(1, 100000)))
+        p('effort_joint_order', [''], _descriptor(
+            'joint order of /effort_controller/commands (std_msgs/Float64MultiArray); '
+            'empty = the model\'s joint order'))
         for name in ('l1', 'l2', 'lc1', 'lc2', 'm1', 'm2', 'I1', 'I2'):
             p(f'arm2dof.{name}', float('nan'), _descriptor(
                 f'arm2dof constant {name} (SI); NaN keeps the paper value'))
@@ -118,6 +122,14 @@ class PlantNode(Node):
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos)
         self.command_sub = self.create_subscription(JointState, '/joint_command',
                                                     self._on_command, qos)
+        order = [str(j) for j in gp('effort_joint_order').value if str(j)] or self.joint_names
+        if sorted(order) != sorted(self.joint_names):
+            raise PlantError(f'parameter effort_joint_order {order} must list the joints '
+                             f'{self.joint_names}')
+        self.effort_joint_order = order
+        self.effort_sub = self.create_subscription(
+            Float64MultiArray, '/effort_controller/commands', self._on_effort_array, qos)
+        self.status_timer = self.create_timer(1.0, self._publish_status, clock=steady_clock())
         self._startup_began = time.monotonic()
         self._wait_timer = self.create_timer(0.01, self._wait_for_graph, clock=steady_clock())
         self._watchdog = None
@@ -196,6 +208,24 @@ class PlantNode(Node):
             raise CommandError(f'/joint_command effort is not finite: {effort}')
         return ns_from_stamp(msg.header.stamp), effort
 
+    def _on_effort_array(self, msg: Float64MultiArray) -> None:
+        """ros2_control-style input: efforts in ``effort_joint_order``; no stamp, so in lockstep
+        it is taken as the command of the tick being waited for."""
+        data = list(msg.data)
+        order = self.effort_joint_order
+        try:
+            if len(data) != len(order):
+                raise CommandError(f'/effort_controller/commands has {len(data)} entries, '
+                                   f'expected {len(order)} ({order})')
+            effort = [data[order.index(j)] for j in self.joint_names]
+            if not all(math.isfinite(v) for v in effort):
+                raise CommandError(f'/effort_controller/commands is not finite: {data}')
+        except CommandError as exc:
+            self.rejected += 1
+            self.get_logger().warn(f'rejected command: {exc}', throttle_duration_sec=1.0)
+            return
+        self._apply_command(self._t_ns(), effort)
+
     def _on_command(self, msg: JointState) -> None:
         try:
             stamp_ns, effort = self._parse_command(msg)
@@ -203,6 +233,9 @@ class PlantNode(Node):
             self.rejected += 1
             self.get_logger().warn(f'rejected command: {exc}', throttle_duration_sec=1.0)
             return
+        self._apply_command(stamp_ns, effort)
+
+    def _apply_command(self, stamp_ns: int, effort: list[float]) -> None:
         if self.mode == 'realtime':
             self.applied = self.stepper.saturate(effort)
             return
@@ -258,6 +291,11 @@ class PlantNode(Node):
         diag = DiagnosticArray(status=[status])
         diag.header.stamp = stamp_from_ns(self._t_ns())
         self.diag_pub.publish(diag)
+
+    def _publish_status(self) -> None:
+        if not self.finished.done():
+            self._publish_diagnostics(DiagnosticStatus.OK, 'running' if self.started_wall
+                                      else 'waiting for endpoints')
 
     def _finish(self) -> None:
         if self.finished.done():

@@ -41,3 +41,14 @@ def stamp_from_ns(t_ns: int) -> Time:
 def ns_from_stamp(stamp: Time) -> int:
     """Integer nanoseconds from builtin_interfaces/Time."""
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def diagnostic_array(name: str, message: str, values: dict[str, object], *, level: bytes = b'\x00',
+                     stamp_ns: int = 0) -> 'DiagnosticArray':
+    """A one-status DiagnosticArray (level OK by default) with ``values`` as key/value strings."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    status = DiagnosticStatus(level=level, name=name, message=message, hardware_id='sim')
+    status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+    diag = DiagnosticArray(status=[status])
+    diag.header.stamp = stamp_from_ns(stamp_ns)
+    return diag

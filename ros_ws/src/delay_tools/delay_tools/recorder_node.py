@@ -28,7 +28,8 @@ from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
-from delay_plant.ros_common import loop_qos, set_ros_environment_defaults, steady_clock
+from delay_plant.ros_common import diagnostic_array, loop_qos, set_ros_environment_defaults, \
+    steady_clock
 
 from .bag import BagWriter, qos_yaml
 from .cdr import import_message_type
@@ -110,6 +111,8 @@ class RecorderNode(Node):
         self._gate_timer = self.create_timer(0.01, self._open_gate_when_matched,
                                              clock=steady_clock())
         self._done_timer = self.create_timer(0.05, self._check_done, clock=steady_clock())
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', self.qos)
+        self.create_timer(1.0, self._publish_status, clock=steady_clock())
         self.get_logger().info(f'recording {len(LOOP_TOPICS)} topics into {output}')
 
     def _subscribe(self, topic: str) -> None:
@@ -133,6 +136,10 @@ class RecorderNode(Node):
         self.received += 1
         if topic == '/diagnostics':
             self._on_diagnostics(data)
+
+    def _publish_status(self) -> None:
+        self.diag_pub.publish(diagnostic_array('recorder', 'recording', {
+            'messages': self.received, 'topics_subscribed': len(self.subs)}))
 
     def _open_gate_when_matched(self) -> None:
         if bool(self.get_parameter('require_publishers').value):

@@ -13,12 +13,14 @@ import sys
 from typing import Any, Sequence
 
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
-from delay_plant.ros_common import loop_qos, ns_from_stamp, set_ros_environment_defaults
+from delay_plant.ros_common import diagnostic_array, loop_qos, ns_from_stamp, \
+    set_ros_environment_defaults, steady_clock
 
 from .cdr import has_header_first, header_stamp_ns, import_message_type
 from .delay_line import DelayLine
@@ -65,9 +67,16 @@ class RelayNode(Node):
             msg_class, str(gp('input_topic').value), self._on_input, qos, raw=True)
         if self.mode == 'realtime':
             self.clock_sub = self.create_subscription(Clock, '/clock', self._on_clock, qos)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos)
+        self.create_timer(1.0, self._publish_status, clock=steady_clock())
         self.get_logger().info(
             f'{self.mode} relay {gp("input_topic").value} -> {gp("output_topic").value}, '
             f'd = {delay:g} s')
+
+    def _publish_status(self) -> None:
+        self.diag_pub.publish(diagnostic_array('relay', 'running', {
+            'relayed': self.relayed, 'rejected': self.rejected, 'pending': self.line.pending,
+            'delay_ns': self.line.delay_ns}))
 
     def _on_input(self, data: bytes) -> None:
         try:
