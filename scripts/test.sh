@@ -15,6 +15,17 @@ cleanup() {
 trap cleanup EXIT
 cleanup
 
+# JavaScript MCAP reader used by the viewer-compatibility test (npm registry, pinned lock file).
+JS="$ROOT/tests/js"
+if command -v npm >/dev/null 2>&1; then
+    if [ ! -d "$JS/node_modules" ] || [ "$JS/package-lock.json" -nt "$JS/node_modules/.package-lock.json" ]; then
+        echo "test.sh: installing the JS reader's packages (npm ci)" >&2
+        (cd "$JS" && npm ci --no-audit --no-fund --loglevel=error)
+    fi
+else
+    echo "test.sh: npm not found; the JS reader test will fail" >&2
+fi
+
 set +e
 "$PY" -m pytest "$@"
 status=$?

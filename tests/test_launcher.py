@@ -147,3 +147,46 @@ def test_bad_arguments_exit_2_with_the_parameter_named(tmp_path) -> None:
                           timeout=60, check=False)
     assert proc.returncode == 2
     assert 'delay' in proc.stderr
+
+
+def test_bag_reads_with_the_javascript_mcap_libraries_foxglove_uses(launched) -> None:
+    """@mcap/core + @foxglove/rosmsg2-serialization decode every message like rosbags does."""
+    import shutil
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    node = shutil.which('node')
+    js_dir = Path(__file__).parent / 'js'
+    assert node, 'node is required for the viewer-compatibility test'
+    assert (js_dir / 'node_modules' / '@mcap' / 'core').is_dir(), 'run scripts/test.sh (npm ci)'
+    bag = launched[0]
+    proc = subprocess.run([node, str(js_dir / 'read_bag.mjs'), str(bag / f'{bag.name}_0.mcap')],
+                          capture_output=True, text=True, timeout=120, check=False)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    js = json.loads(proc.stdout)
+    assert js['profile'] == 'ros2'
+    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        expected: dict[str, list] = {}
+        for conn, _, raw in reader.messages():
+            expected.setdefault(conn.topic, []).append(reader.deserialize(raw, conn.msgtype))
+        types = {c.topic: c.msgtype for c in reader.connections}
+    assert {t: c['schema'] for t, c in js['channels'].items()} == types
+    assert {t: len(v) for t, v in js['messages'].items()} == {t: len(v) for t, v in expected.items()}
+    compared = 0
+    for topic, msgs in expected.items():
+        for ours, theirs in zip(msgs, js['messages'][topic]):
+            if types[topic] == 'sensor_msgs/msg/JointState':
+                assert theirs['header']['stamp'] == {'sec': ours.header.stamp.sec,
+                                                     'nanosec': ours.header.stamp.nanosec}
+                assert theirs['name'] == list(ours.name)
+                assert theirs['position'] == list(ours.position)
+                assert theirs['velocity'] == list(ours.velocity)
+                assert theirs['effort'] == list(ours.effort)
+            elif types[topic] == 'rosgraph_msgs/msg/Clock':
+                assert theirs['clock'] == {'sec': ours.clock.sec, 'nanosec': ours.clock.nanosec}
+            else:
+                assert [s['name'] for s in theirs['status']] == [s.name for s in ours.status]
+                assert [[kv['value'] for kv in s['values']] for s in theirs['status']] == \
+                    [[kv.value for kv in s.values] for s in ours.status]
+            compared += 1
+    assert compared == sum(len(v) for v in expected.values()) > 5 * TICKS
