@@ -115,3 +115,23 @@ def test_rerun_is_bit_identical_even_with_perturbed_timing(graph_bag: Path, tmp_
     for topic in a:
         assert len(a[topic]) == len(b[topic]), topic
         assert a[topic] == b[topic], f'{topic} differs between the two runs'
+
+
+def test_jitter_and_dropout_channel_through_the_graph_equals_the_simulator(tmp_path: Path,
+                                                                             ros_context) -> None:
+    channel = {'kind': 'gamma', 'delay_min': 0.05, 'delay_max': 0.2, 'gamma_shape': 2.0,
+               'dropout': 'gilbert_elliott', 'p_good_to_bad': 0.05, 'p_bad_to_good': 0.3,
+               'loss_bad': 0.9, 'seed': 7}
+    scenario = Scenario(duration=1.0, delay=0.1, channel=channel,
+                        controller_params={'reference_time': 'stamp'})
+    nodes = run_graph(ros_context, scenario, tmp_path / 'jitter')
+    assert nodes['plant'].finished.result() is True, nodes['plant'].error
+    sim = simulate(scenario)
+    delayed = load_signals(tmp_path / 'jitter').series['/joint_states/delayed']
+    np.testing.assert_array_equal(delayed.stamp_ns, sim.delayed_stamp_ns)
+    states = load_signals(tmp_path / 'jitter').series['/joint_states']
+    np.testing.assert_allclose(states.position, sim.position, rtol=0, atol=1e-9)
+    relay = nodes['relay']
+    assert relay.channel.dropped > 0 and relay.line.superseded > 0
+    age = (sim.stamp_ns - sim.delayed_stamp_ns)[300:] * 1e-9
+    assert age.min() >= 0.05 - 1e-9

@@ -127,7 +127,9 @@ def test_manifest_records_the_scenario(launched) -> None:
     manifest = load_signals(launched[0]).manifest()
     assert manifest['scenario']['delay'] == DELAY
     assert manifest['scenario']['duration'] == DURATION
-    assert manifest['delay_model'] == {'kind': 'constant', 'delay': DELAY}
+    assert manifest['delay_model']['kind'] == 'constant'
+    assert manifest['delay_model']['delay'] == DELAY
+    assert manifest['delay_model']['seed'] == 0
     assert 'numpy' in manifest['package_versions']
     check = load_signals(launched[0]).metadata['delay_loop_check']
     assert json.loads(check['ok']) is True

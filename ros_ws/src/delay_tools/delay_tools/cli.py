@@ -20,10 +20,49 @@ def _run_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument('--kd', help='computed_torque kd, 1/s: one value or comma-separated per joint')
     p.add_argument('--reference-time', choices=('now', 'stamp'),
                    help="compare the delayed measurement with q_r 'now' (standard) or at its stamp")
+    add_channel_arguments(p)
     p.add_argument('--out', help='bag directory to create (default runs/<time>_<controller>_d<d>)')
     p.add_argument('--overwrite', action='store_true', help='replace an existing bag directory')
     p.add_argument('--json', action='store_true', help='print the summary as one JSON object')
     return p
+
+
+def add_channel_arguments(p: argparse.ArgumentParser) -> None:
+    """The relay's channel model (see README "When the network is worse")."""
+    g = p.add_argument_group('channel (relay)')
+    g.add_argument('--channel', choices=('constant', 'uniform', 'gamma'),
+                   help='delay model (default constant d)')
+    g.add_argument('--jitter', type=float, help='uniform: half-width around d, s')
+    g.add_argument('--delay-min', type=float, help='lower clip of a varying delay, s')
+    g.add_argument('--delay-max', type=float, help='upper clip of a varying delay, s')
+    g.add_argument('--gamma-shape', type=float, help='gamma: shape k (mean = d)')
+    g.add_argument('--dropout', choices=('none', 'bernoulli', 'gilbert_elliott'),
+                   help='sample loss model (default none)')
+    g.add_argument('--drop-probability', type=float, help='bernoulli: loss probability')
+    g.add_argument('--order', choices=('stamp', 'overtake'),
+                   help='stamp: never release an older sample (default); overtake: allow it')
+    g.add_argument('--seed', type=int, help="seed of the channel's random generator (default 0)")
+    g.add_argument('--channel-param', action='append', default=[], metavar='KEY=VALUE',
+                   help='any other channel parameter, e.g. p_good_to_bad=0.02 (repeatable)')
+
+
+def channel_from_args(args: argparse.Namespace, base: dict) -> dict:
+    """The scenario's channel dict updated with the command-line options."""
+    channel = dict(base)
+    for key in ('channel', 'jitter', 'delay_min', 'delay_max', 'gamma_shape', 'dropout',
+                'drop_probability', 'order', 'seed'):
+        value = getattr(args, key, None)
+        if value is not None:
+            channel['kind' if key == 'channel' else key] = value
+    for item in getattr(args, 'channel_param', []):
+        key, sep, value = item.partition('=')
+        if not sep:
+            raise ValueError(f'--channel-param expects KEY=VALUE, got {item!r}')
+        try:
+            channel[key] = float(value)
+        except ValueError:
+            channel[key] = value
+    return channel
 
 
 def _sim_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -32,6 +71,7 @@ def _sim_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument('--scenario', help='scenario YAML')
     p.add_argument('--duration', type=float, help='simulated time, s')
     p.add_argument('--delay', type=float, help='measurement delay d, s')
+    add_channel_arguments(p)
     p.add_argument('--json', action='store_true', help='print one JSON object')
     return p
 
@@ -47,7 +87,9 @@ def _sim_main(args: argparse.Namespace) -> int:
         scenario = Scenario.from_yaml(args.scenario) if args.scenario else default_scenario()
         changes = {k: v for k, v in (('duration', args.duration), ('delay', args.delay))
                    if v is not None}
+        changes['channel'] = channel_from_args(args, scenario.channel)
         scenario = scenario.replace(**changes)
+        scenario.channel_model()
         result = simulate(scenario)
     except (DelayToolsError, ValueError) as exc:
         print(f'sim: {exc}', file=sys.stderr)

@@ -57,7 +57,7 @@ def node_parameters(scenario: Scenario, bag: Path, *, mode: str = 'lockstep',
         plant[f'{scenario.model}.{key}'] = float(value)
     params = {
         'plant': plant,
-        'relay': {'delay': float(scenario.delay), 'mode': mode, },
+        'relay': relay_parameters(scenario, mode),
         'controller': controller,
     }
     if record:
@@ -65,6 +65,20 @@ def node_parameters(scenario: Scenario, bag: Path, *, mode: str = 'lockstep',
             'output': str(bag), 'overwrite': overwrite,
             'manifest_json': json.dumps(manifest or {}, sort_keys=True),
         }
+    return params
+
+
+def relay_parameters(scenario: Scenario, mode: str = 'lockstep') -> dict[str, Any]:
+    """The relay's parameters for the scenario's channel model."""
+    model = scenario.channel_model()
+    data = model.to_dict()
+    params: dict[str, Any] = {'delay': float(scenario.delay), 'mode': mode,
+                              'channel': data.pop('kind')}
+    delay_max = data.pop('delay_max')
+    params['delay_max'] = -1.0 if delay_max is None else float(delay_max)
+    data.pop('delay')
+    for key, value in data.items():
+        params[key] = value if isinstance(value, (str, int)) else float(value)
     return params
 
 
@@ -121,7 +135,7 @@ def launch(scenario: Scenario, bag: Path, *, overwrite: bool = False, record: bo
         raise ScenarioError(f'output {bag} exists; choose another --out or pass --overwrite')
     bag.parent.mkdir(parents=True, exist_ok=True)
     run_manifest = {'scenario': scenario.to_dict(), 'mode': 'lockstep',
-                    'delay_model': {'kind': 'constant', 'delay': scenario.delay}}
+                    'delay_model': scenario.channel_model().to_dict()}
     run_manifest.update(manifest or {})
     params = node_parameters(scenario, bag, record=record, manifest=run_manifest,
                              overwrite=overwrite)
@@ -198,7 +212,10 @@ def run_main(argv: Sequence[str] | None, *, parser: Any) -> int:
         if args.reference_time is not None:
             ctrl['reference_time'] = args.reference_time
         changes['controller_params'] = ctrl
+        from .cli import channel_from_args
+        changes['channel'] = channel_from_args(args, scenario.channel)
         scenario = scenario.replace(**changes)
+        scenario.channel_model()
         # Validate everything offline before starting processes.
         from delay_controller.factory import make_law
         from delay_plant.models import make_model

@@ -23,6 +23,7 @@ from delay_plant.ros_common import diagnostic_array, loop_qos, ns_from_stamp, \
     set_ros_environment_defaults, steady_clock
 
 from .cdr import has_header_first, header_stamp_ns, import_message_type
+from .channel import Channel, ChannelModel
 from .delay_line import DelayLine
 from .errors import RelayError
 
@@ -46,6 +47,25 @@ class RelayNode(Node):
             read_only=True))
         self.declare_parameter('qos_depth', 1000, ParameterDescriptor(
             description='history depth of both topics', read_only=True))
+        defaults = ChannelModel()
+        channel_params = {
+            'channel': ('constant', 'delay model: constant, uniform (delay +- jitter) or gamma'),
+            'jitter': (defaults.jitter, 'uniform: half-width around delay, s'),
+            'delay_min': (defaults.delay_min, 'lower clip of a time-varying delay, s'),
+            'delay_max': (-1.0, 'upper clip of a time-varying delay, s (< 0: none)'),
+            'gamma_shape': (defaults.gamma_shape, 'gamma: shape k (mean = delay)'),
+            'dropout': ('none', 'none, bernoulli or gilbert_elliott'),
+            'drop_probability': (defaults.drop_probability, 'bernoulli: loss probability'),
+            'p_good_to_bad': (defaults.p_good_to_bad, 'gilbert_elliott: P(good -> bad) per sample'),
+            'p_bad_to_good': (defaults.p_bad_to_good, 'gilbert_elliott: P(bad -> good) per sample'),
+            'loss_good': (defaults.loss_good, 'gilbert_elliott: loss probability when good'),
+            'loss_bad': (defaults.loss_bad, 'gilbert_elliott: loss probability when bad'),
+            'order': ('stamp', 'stamp (never release an older sample) or overtake'),
+            'seed': (0, 'seed of the channel\'s random generator (recorded in the manifest)'),
+        }
+        for name, (default, description) in channel_params.items():
+            self.declare_parameter(name, default, ParameterDescriptor(
+                description=description, read_only=True))
         gp = self.get_parameter
         self.mode = str(gp('mode').value)
         if self.mode not in ('lockstep', 'realtime'):
@@ -58,7 +78,15 @@ class RelayNode(Node):
         if not has_header_first(msg_class):
             raise RelayError(f'parameter message_type: {msg_type_name} has no std_msgs/Header '
                              'as its first field, so it carries no stamp to delay from')
-        self.line: DelayLine[bytes] = DelayLine(int(round(delay * 1e9)))
+        values = {name: gp(name).value for name in channel_params}
+        delay_max = float(values.pop('delay_max'))
+        kind = str(values.pop('channel'))
+        self.model = ChannelModel(kind=kind, delay=delay,
+                                  delay_max=delay_max if delay_max >= 0 else float('inf'),
+                                  **{k: (int(v) if k == 'seed' else v if isinstance(v, str)
+                                         else float(v)) for k, v in values.items()})
+        self.channel = Channel(self.model)
+        self.line: DelayLine[bytes] = DelayLine(int(round(delay * 1e9)), order=self.model.order)
         self.relayed = 0
         self.rejected = 0
         qos = loop_qos(int(gp('qos_depth').value))
@@ -71,22 +99,27 @@ class RelayNode(Node):
         self.create_timer(1.0, self._publish_status, clock=steady_clock())
         self.get_logger().info(
             f'{self.mode} relay {gp("input_topic").value} -> {gp("output_topic").value}, '
-            f'd = {delay:g} s')
+            f'd = {delay:g} s, channel {self.model.kind}, dropout {self.model.dropout}, '
+            f'order {self.model.order}, seed {self.model.seed}')
 
     def _publish_status(self) -> None:
         self.diag_pub.publish(diagnostic_array('relay', 'running', {
             'relayed': self.relayed, 'rejected': self.rejected, 'pending': self.line.pending,
-            'delay_ns': self.line.delay_ns}))
+            'dropped': self.channel.dropped, 'superseded': self.line.superseded,
+            'delay_ns': self.line.delay_ns, 'channel': self.model.kind, 'seed': self.model.seed}))
 
     def _on_input(self, data: bytes) -> None:
         try:
             stamp_ns = header_stamp_ns(data)
+            delay_ns = self.channel.draw()
+            if delay_ns is None:
+                self.line.note_dropped(stamp_ns, data)
+            else:
+                self.line.push(stamp_ns, data, delay_ns)
             if self.mode == 'lockstep':
-                _, out = self.line.push_and_release(stamp_ns, data)
+                _, out = self.line.release(stamp_ns)
                 self.publisher.publish(out)
                 self.relayed += 1
-            else:
-                self.line.push(stamp_ns, data)
         except RelayError as exc:
             self.rejected += 1
             self.get_logger().warn(f'dropped input message: {exc}', throttle_duration_sec=1.0)

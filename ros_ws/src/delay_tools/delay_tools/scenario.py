@@ -27,6 +27,10 @@ class Scenario:
         delay: measurement delay d of the relay, s.
         controller: control law name.
         controller_params: the law's parameters (gains etc.).
+        channel: the relay's channel model beyond the constant ``delay`` (see
+            :class:`delay_tools.channel.ChannelModel`: kind, jitter, delay_min, delay_max,
+            gamma_shape, dropout, drop_probability, p_good_to_bad, p_bad_to_good, loss_good,
+            loss_bad, order, seed).
     """
 
     model: str = 'arm2dof'
@@ -40,6 +44,7 @@ class Scenario:
     delay: float = 0.1
     controller: str = 'computed_torque'
     controller_params: dict[str, Any] = field(default_factory=dict)
+    channel: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if not self.duration > 0:
@@ -48,6 +53,20 @@ class Scenario:
             raise ScenarioError(f'delay must be >= 0 s, got {self.delay!r}')
         if not self.rate_hz > 0:
             raise ScenarioError(f'rate_hz must be > 0, got {self.rate_hz!r}')
+
+    def channel_model(self) -> 'ChannelModel':
+        """The relay's channel model (``delay`` is the scenario's)."""
+        from .channel import ChannelModel
+        from .errors import RelayError
+        params = dict(self.channel)
+        if 'delay' in params:
+            raise ScenarioError("channel: set the delay with the scenario's 'delay' field")
+        try:
+            return ChannelModel(delay=self.delay, **params)
+        except TypeError as exc:
+            raise ScenarioError(f'channel: {exc}') from None
+        except RelayError as exc:
+            raise ScenarioError(f'channel: {exc}') from None
 
     @property
     def ticks(self) -> int:

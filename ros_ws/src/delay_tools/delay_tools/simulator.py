@@ -18,6 +18,7 @@ from delay_controller.laws import Measurement
 from delay_plant.models import make_model
 from delay_plant.plant import PlantStepper
 
+from .channel import Channel
 from .delay_line import DelayLine
 from .scenario import Scenario
 
@@ -60,7 +61,9 @@ def simulate(scenario: Scenario) -> SimulationResult:
     stepper = PlantStepper.create(model, rate_hz=scenario.rate_hz, substeps=scenario.substeps,
                                   effort_limit=scenario.effort_limit)
     law = make_law(scenario.controller, model, scenario.controller_params)
-    line: DelayLine[Measurement] = DelayLine(scenario.delay_ns)
+    channel_model = scenario.channel_model()
+    channel = Channel(channel_model)
+    line: DelayLine[Measurement] = DelayLine(scenario.delay_ns, order=channel_model.order)
     n = stepper.n_joints
     steps = scenario.ticks
     state = np.concatenate((np.asarray(scenario.initial_position, dtype=np.float64),
@@ -77,7 +80,12 @@ def simulate(scenario: Scenario) -> SimulationResult:
     for k in range(rows):
         t_ns = k * stepper.period_ns
         sample = Measurement(t_ns, state[:n].copy(), state[n:].copy())
-        stamp, delayed = line.push_and_release(t_ns, sample)
+        delay_ns = channel.draw()
+        if delay_ns is None:
+            line.note_dropped(t_ns, sample)
+        else:
+            line.push(t_ns, sample, delay_ns)
+        stamp, delayed = line.release(t_ns)
         command = law.step(t_ns, delayed)
         stamps[k] = t_ns
         delayed_stamps[k] = stamp
