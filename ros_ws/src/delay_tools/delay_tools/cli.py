@@ -122,6 +122,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     bench_p.add_argument('--steps', type=int, default=3000, help='ticks per measurement')
     bench_p.add_argument('--repeats', type=int, default=3, help='repetitions (medians reported)')
     bench_p.add_argument('--json', action='store_true', help='print one JSON object')
+    rec_p = sub.add_parser('recover', help='rebuild a readable bag after the recorder was killed',
+                           description='Copy every complete chunk of a cut-short MCAP bag into '
+                           'a new bag (default: BAG_recovered) and say how many messages were '
+                           'saved. The original is not modified.')
+    rec_p.add_argument('bag', help='bag directory or .mcap file')
+    rec_p.add_argument('--out', help='output bag directory (default: <BAG>_recovered)')
+    rec_p.add_argument('--overwrite', action='store_true', help='replace the output if it exists')
+    rec_p.add_argument('--json', action='store_true', help='print one JSON object')
     argv = list(sys.argv[1:] if argv is None else argv)
     args, _ = parser.parse_known_args(argv)
     if args.command == 'run':
@@ -130,6 +138,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.command == 'sim':
         return _sim_main(args)
+    if args.command == 'recover':
+        from .recover import recover_main
+        return recover_main(args)
     if args.command == 'bench':
         from .bench import bench_main
         return bench_main(args)

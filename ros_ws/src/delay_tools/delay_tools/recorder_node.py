@@ -74,6 +74,10 @@ class RecorderNode(Node):
             **ro))
         self.declare_parameter('qos_depth', 1000, ParameterDescriptor(
             description='history depth of the subscriptions', **ro))
+        self.declare_parameter('flush_period', 1.0, ParameterDescriptor(
+            description='wall seconds between chunk flushes: at most this much data is lost if '
+                        'the recorder is killed (recover with python -m delay_tools recover)',
+            **ro))
         self.declare_parameter('message_info', True, ParameterDescriptor(
             description='take publish/receive times from the rmw message info (rclpy\'s '
                         'EventsExecutor cannot deliver it: set false there; publish time is then '
@@ -113,6 +117,8 @@ class RecorderNode(Node):
         self._done_timer = self.create_timer(0.05, self._check_done, clock=steady_clock())
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', self.qos)
         self.create_timer(1.0, self._publish_status, clock=steady_clock())
+        self.create_timer(float(gp('flush_period').value), self.writer.flush,
+                          clock=steady_clock())
         self.get_logger().info(f'recording {len(LOOP_TOPICS)} topics into {output}')
 
     def _subscribe(self, topic: str) -> None:
