@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import time
 
+import numpy as np
 import pytest
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
@@ -154,6 +155,43 @@ def test_ros2_control_style_effort_array_is_length_checked_and_applied(ros_conte
         spin_for(0.5)
         assert plant.tick == 1
         assert list(plant.applied) == [12.0, -1.0]
+    finally:
+        executor.shutdown()
+        plant.destroy_node()
+        peer.destroy_node()
+
+
+def test_realtime_watchdog_applies_gravity_compensation_once_commands_stop(ros_context) -> None:
+    import rclpy
+    from delay_plant import arm2dof
+    plant = PlantNode(context=ros_context, parameter_overrides=[
+        Parameter('mode', value='realtime'), Parameter('rate_hz', value=200.0),
+        Parameter('duration', value=1.5), Parameter('min_clock_subscribers', value=0),
+        Parameter('watchdog_periods', value=20), Parameter('safe_effort', value='gravity')])
+    peer = rclpy.create_node('test_peer5', context=ros_context)
+    states: list[JointState] = []
+    peer.create_subscription(JointState, '/joint_states', states.append, loop_qos())
+    pub = peer.create_publisher(JointState, '/joint_command', loop_qos())
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(plant)
+    executor.add_node(peer)
+    sent = 0
+    try:
+        end = time.monotonic() + 30
+        while not plant.finished.done() and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.002)
+            if states and sent < 40 and len(states) > sent:   # answer the first 40 ticks
+                pub.publish(_command(['joint1', 'joint2'], [1.0, 1.0]))
+                sent += 1
+        assert plant.finished.result() is True
+        assert plant.watchdog_episodes == 1
+        assert plant.watchdog_ticks > 150
+        # the last published effort is the gravity torque of the previous state
+        last, before = states[-1], states[-2]
+        expected = arm2dof.gravity_torque(plant.model.params, list(before.position))
+        np.testing.assert_allclose(list(last.effort), expected, rtol=1e-9)
+        stats = plant.period_statistics()
+        assert 100 < stats['achieved_rate_hz'] < 260
     finally:
         executor.shutdown()
         plant.destroy_node()

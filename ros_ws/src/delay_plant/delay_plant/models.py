@@ -35,6 +35,10 @@ class Arm2DofPlant:
     #: derivative() accepts a list state and returns a list (see integrator.rk4_step(scalar=)).
     scalar_state: bool = True
 
+    def gravity(self, q: FloatArray) -> FloatArray:
+        """Gravity torque g(q), N m (the watchdog's gravity compensation)."""
+        return arm2dof.gravity_torque(self.params, q)
+
     def derivative(self, t: float, x: FloatArray, u: FloatArray) -> FloatArray:
         if isinstance(x, list):
             return arm2dof.state_derivative_list(self.params, x, u)  # type: ignore[return-value]

@@ -76,6 +76,11 @@ class PlantNode(Node):
         p('min_clock_subscribers', 1, _descriptor(
             'matched /clock subscriptions required before tick 0', int_range=(0, 100)))
         p('qos_depth', 1000, _descriptor('history depth of the loop topics', int_range=(1, 100000)))
+        p('watchdog_periods', 50, _descriptor(
+            'realtime: periods without a valid command before the safe effort is applied',
+            int_range=(1, 1000000)))
+        p('safe_effort', 'zero', _descriptor(
+            'realtime watchdog effort: zero or gravity (gravity compensation of the model)'))
         p('effort_joint_order', [''], _descriptor(
             'joint order of /effort_controller/commands (std_msgs/Float64MultiArray); '
             'empty = the model\'s joint order'))
@@ -127,6 +132,18 @@ class PlantNode(Node):
             raise PlantError(f'parameter effort_joint_order {order} must list the joints '
                              f'{self.joint_names}')
         self.effort_joint_order = order
+        self.safe_effort = str(gp('safe_effort').value)
+        if self.safe_effort not in ('zero', 'gravity'):
+            raise PlantError(f"parameter safe_effort must be 'zero' or 'gravity', "
+                             f"got {self.safe_effort!r}")
+        if self.safe_effort == 'gravity' and not hasattr(self.model, 'gravity'):
+            raise PlantError(f'safe_effort gravity: model {self.model.name} has no gravity term')
+        self.watchdog_periods = int(gp('watchdog_periods').value)
+        self.last_command_tick = 0
+        self.watchdog_active = False
+        self.watchdog_episodes = 0
+        self.watchdog_ticks = 0
+        self.step_wall: list[float] = []
         self.effort_sub = self.create_subscription(
             Float64MultiArray, '/effort_controller/commands', self._on_effort_array, qos)
         self.status_timer = self.create_timer(1.0, self._publish_status, clock=steady_clock())
@@ -238,6 +255,11 @@ class PlantNode(Node):
     def _apply_command(self, stamp_ns: int, effort: list[float]) -> None:
         if self.mode == 'realtime':
             self.applied = self.stepper.saturate(effort)
+            self.last_command_tick = self.tick
+            if self.watchdog_active:
+                self.watchdog_active = False
+                self.get_logger().info(f'watchdog: valid commands again at t = '
+                                       f'{self._t_ns() * 1e-9:.3f} s')
             return
         if not self.awaiting or stamp_ns != self._t_ns():
             self._fail(f'lockstep: got a /joint_command stamped {stamp_ns} ns while waiting for '
@@ -254,6 +276,19 @@ class PlantNode(Node):
         self._publish_tick()
 
     def _realtime_step(self) -> None:
+        self.step_wall.append(time.monotonic())
+        if self.tick - self.last_command_tick > self.watchdog_periods:
+            if not self.watchdog_active:
+                self.watchdog_active = True
+                self.watchdog_episodes += 1
+                self.get_logger().warn(
+                    f'watchdog: no valid command for {self.watchdog_periods} periods at t = '
+                    f'{self._t_ns() * 1e-9:.3f} s; applying {self.safe_effort} effort')
+            n = self.stepper.n_joints
+            safe = self.model.gravity(self.state[:n]) if self.safe_effort == 'gravity' \
+                else np.zeros(n)  # type: ignore[attr-defined]
+            self.applied = self.stepper.saturate(safe)
+            self.watchdog_ticks += 1
         if self.tick > 0:
             self.state = self.stepper.step(self._t_ns() - self.stepper.period_ns, self.state,
                                            self.applied)
@@ -287,10 +322,30 @@ class PlantNode(Node):
             KeyValue(key='commands_rejected', value=str(self.rejected)),
             KeyValue(key='wall_seconds', value=f'{wall:.6f}'),
             KeyValue(key='sim_seconds', value=f'{self._t_ns() * 1e-9:.9f}'),
+            KeyValue(key='mode', value=self.mode),
+            KeyValue(key='watchdog_episodes', value=str(self.watchdog_episodes)),
+            KeyValue(key='watchdog_ticks', value=str(self.watchdog_ticks)),
         ]
+        status.values += [KeyValue(key=k, value=f'{v:.3f}')
+                          for k, v in self.period_statistics().items()]
         diag = DiagnosticArray(status=[status])
         diag.header.stamp = stamp_from_ns(self._t_ns())
         self.diag_pub.publish(diag)
+
+    def period_statistics(self) -> dict[str, float]:
+        """Realtime: achieved rate and the wall-clock period's percentiles, microseconds."""
+        if len(self.step_wall) < 3:
+            return {}
+        periods = np.diff(np.asarray(self.step_wall)) * 1e6
+        target = self.stepper.period_ns * 1e-3
+        return {
+            'achieved_rate_hz': 1e6 / float(np.mean(periods)),
+            'period_p50_us': float(np.percentile(periods, 50)),
+            'period_p95_us': float(np.percentile(periods, 95)),
+            'period_p99_us': float(np.percentile(periods, 99)),
+            'period_max_us': float(np.max(periods)),
+            'jitter_p99_us': float(np.percentile(np.abs(periods - target), 99)),
+        }
 
     def _publish_status(self) -> None:
         if not self.finished.done():
@@ -307,6 +362,11 @@ class PlantNode(Node):
             f'finished: {self.published} ticks, {self.tick} periods in {wall:.3f} s wall '
             f'({self.published / max(wall, 1e-9):.1f} steps/s, real-time factor '
             f'{self._t_ns() * 1e-9 / max(wall, 1e-9):.2f}), {self.rejected} commands rejected')
+        if self.mode == 'realtime':
+            stats = self.period_statistics()
+            self.get_logger().info(
+                'realtime: ' + ', '.join(f'{k} {v:.1f}' for k, v in stats.items()) +
+                f'; watchdog episodes {self.watchdog_episodes} ({self.watchdog_ticks} periods)')
         self.finished.set_result(True)
 
     def _fail(self, reason: str) -> None:
