@@ -47,8 +47,13 @@ def run_graph(context: Any, scenario: Scenario, bag: Path, *,
     classes = {**NODE_CLASSES, **(node_classes or {})}
     params = node_parameters(scenario, bag)
     params['recorder']['message_info'] = False  # the EventsExecutor cannot deliver message info
-    nodes = {name: classes[name](context=context, parameter_overrides=overrides(values))
-             for name, values in params.items()}
+    nodes = {}
+    for name, values in params.items():
+        if name == 'command_relay':
+            nodes[name] = RelayNode(node_name='command_relay', context=context,
+                                    parameter_overrides=overrides(values))
+        else:
+            nodes[name] = classes[name](context=context, parameter_overrides=overrides(values))
     executor = EventsExecutor(context=context)
     side = SingleThreadedExecutor(context=context)
     for name, node in nodes.items():

@@ -135,3 +135,26 @@ def test_jitter_and_dropout_channel_through_the_graph_equals_the_simulator(tmp_p
     assert relay.channel.dropped > 0 and relay.line.superseded > 0
     age = (sim.stamp_ns - sim.delayed_stamp_ns)[300:] * 1e-9
     assert age.min() >= 0.05 - 1e-9
+
+
+def test_command_path_relay_adds_an_input_delay_and_matches_the_simulator(tmp_path: Path,
+                                                                         ros_context) -> None:
+    scenario = Scenario(duration=1.0, delay=0.05, command_delay=0.03)
+    nodes = run_graph(ros_context, scenario, tmp_path / 'roundtrip')
+    assert nodes['plant'].finished.result() is True, nodes['plant'].error
+    assert nodes['recorder'].check['ok'], nodes['recorder'].check
+    signals = load_signals(tmp_path / 'roundtrip')
+    sim = simulate(scenario)
+    states = signals.series['/joint_states']
+    np.testing.assert_allclose(states.position, sim.position, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(states.effort, sim.applied_effort, rtol=0, atol=1e-9)
+    commands = signals.series['/joint_command']
+    released = signals.series['/joint_command/delayed']
+    assert len(released.stamp_ns) == len(commands.stamp_ns) == scenario.ticks + 1
+    # round trip: the command applied at tick t was computed at t - 30 ms from a measurement
+    # taken at t - 30 ms - 50 ms.
+    ticks = commands.stamp_ns
+    np.testing.assert_array_equal(released.stamp_ns, np.maximum(ticks - 30_000_000, 0))
+    measured = signals.series['/joint_states/delayed'].stamp_ns
+    round_trip = ticks[100:] - measured[np.searchsorted(ticks, released.stamp_ns[100:])]
+    assert set(round_trip.tolist()) == {80_000_000}

@@ -81,6 +81,11 @@ class PlantNode(Node):
             int_range=(1, 1000000)))
         p('safe_effort', 'zero', _descriptor(
             'realtime watchdog effort: zero or gravity (gravity compensation of the model)'))
+        p('command_topic', '/joint_command', _descriptor(
+            'topic of the JointState commands (/joint_command/delayed behind a command relay)'))
+        p('command_pairing', 'stamp', _descriptor(
+            "lockstep: 'stamp' = the command must carry the tick's stamp; 'sequence' = the n-th "
+            "command is the n-th tick's (behind a command-path delay relay; stamp <= tick)"))
         p('effort_joint_order', [''], _descriptor(
             'joint order of /effort_controller/commands (std_msgs/Float64MultiArray); '
             'empty = the model\'s joint order'))
@@ -125,7 +130,12 @@ class PlantNode(Node):
         self.clock_pub = self.create_publisher(Clock, '/clock', qos)
         self.state_pub = self.create_publisher(JointState, '/joint_states', qos)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos)
-        self.command_sub = self.create_subscription(JointState, '/joint_command',
+        self.command_topic = str(gp('command_topic').value)
+        self.command_pairing = str(gp('command_pairing').value)
+        if self.command_pairing not in ('stamp', 'sequence'):
+            raise PlantError(f"parameter command_pairing must be 'stamp' or 'sequence', "
+                             f"got {self.command_pairing!r}")
+        self.command_sub = self.create_subscription(JointState, self.command_topic,
                                                     self._on_command, qos)
         order = [str(j) for j in gp('effort_joint_order').value if str(j)] or self.joint_names
         if sorted(order) != sorted(self.joint_names):
@@ -165,7 +175,7 @@ class PlantNode(Node):
         if have_clock < need_clock:
             missing.append(f'/clock subscribers {have_clock}/{need_clock}')
         if self.mode == 'lockstep' and have_cmd < 1:
-            missing.append('/joint_command publishers 0/1 (controller)')
+            missing.append(f'{self.command_topic} publishers 0/1 (controller)')
         return not missing, ', '.join(missing)
 
     def _wait_for_graph(self) -> None:
@@ -261,10 +271,12 @@ class PlantNode(Node):
                 self.get_logger().info(f'watchdog: valid commands again at t = '
                                        f'{self._t_ns() * 1e-9:.3f} s')
             return
-        if not self.awaiting or stamp_ns != self._t_ns():
-            self._fail(f'lockstep: got a /joint_command stamped {stamp_ns} ns while waiting for '
-                       f'tick {self._t_ns()} ns (awaiting={self.awaiting}); a second controller or '
-                       f'a replayed command is on this ROS_DOMAIN_ID?')
+        wrong = stamp_ns != self._t_ns() if self.command_pairing == 'stamp' else \
+            stamp_ns > self._t_ns()
+        if not self.awaiting or wrong:
+            self._fail(f'lockstep: got a {self.command_topic} stamped {stamp_ns} ns while waiting '
+                       f'for tick {self._t_ns()} ns (awaiting={self.awaiting}); a second '
+                       f'controller or a replayed command is on this ROS_DOMAIN_ID?')
             return
         self.awaiting = False
         if self.tick >= self.last_ticks:
@@ -305,6 +317,8 @@ class PlantNode(Node):
             return 'the relay (no publisher on /joint_states/delayed)'
         if self.count_publishers('/joint_command') == 0:
             return 'the controller (no publisher on /joint_command)'
+        if self.command_topic != '/joint_command' and self.count_publishers(self.command_topic) == 0:
+            return f'the command relay (no publisher on {self.command_topic})'
         return 'the controller or the relay (both are on the graph but did not answer)'
 
     def _check_deadline(self) -> None:

@@ -44,6 +44,8 @@ def add_channel_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument('--seed', type=int, help="seed of the channel's random generator (default 0)")
     g.add_argument('--channel-param', action='append', default=[], metavar='KEY=VALUE',
                    help='any other channel parameter, e.g. p_good_to_bad=0.02 (repeatable)')
+    g.add_argument('--command-delay', type=float,
+                   help='constant delay of a second relay on the command path (input delay), s')
 
 
 def channel_from_args(args: argparse.Namespace, base: dict) -> dict:
@@ -88,6 +90,8 @@ def _sim_main(args: argparse.Namespace) -> int:
         changes = {k: v for k, v in (('duration', args.duration), ('delay', args.delay))
                    if v is not None}
         changes['channel'] = channel_from_args(args, scenario.channel)
+        if args.command_delay is not None:
+            changes['command_delay'] = args.command_delay
         scenario = scenario.replace(**changes)
         scenario.channel_model()
         result = simulate(scenario)

@@ -27,6 +27,7 @@ from .scenario import Scenario
 NODE_MODULES = {
     'recorder': 'delay_tools.recorder_node',
     'relay': 'delay_tools.relay_node',
+    'command_relay': 'delay_tools.relay_node',
     'controller': 'delay_controller.controller_node',
     'plant': 'delay_plant.plant_node',
 }
@@ -60,11 +61,19 @@ def node_parameters(scenario: Scenario, bag: Path, *, mode: str = 'lockstep',
         'relay': relay_parameters(scenario, mode),
         'controller': controller,
     }
+    if scenario.command_delay > 0:
+        params['command_relay'] = {
+            'delay': float(scenario.command_delay), 'mode': mode,
+            'input_topic': '/joint_command', 'output_topic': '/joint_command/delayed'}
+        plant['command_topic'] = '/joint_command/delayed'
+        plant['command_pairing'] = 'sequence'
     if record:
         params['recorder'] = {
             'output': str(bag), 'overwrite': overwrite,
             'manifest_json': json.dumps(manifest or {}, sort_keys=True),
         }
+        if scenario.command_delay > 0:
+            params['recorder']['extra_topics'] = ['/joint_command/delayed=sensor_msgs/msg/JointState']
     return params
 
 
@@ -135,7 +144,9 @@ def launch(scenario: Scenario, bag: Path, *, overwrite: bool = False, record: bo
         raise ScenarioError(f'output {bag} exists; choose another --out or pass --overwrite')
     bag.parent.mkdir(parents=True, exist_ok=True)
     run_manifest = {'scenario': scenario.to_dict(), 'mode': 'lockstep',
-                    'delay_model': scenario.channel_model().to_dict()}
+                    'delay_model': scenario.channel_model().to_dict(),
+                    'command_delay_model': {'kind': 'constant', 'delay': scenario.command_delay}
+                    if scenario.command_delay > 0 else None}
     run_manifest.update(manifest or {})
     params = node_parameters(scenario, bag, record=record, manifest=run_manifest,
                              overwrite=overwrite)
@@ -148,11 +159,12 @@ def launch(scenario: Scenario, bag: Path, *, overwrite: bool = False, record: bo
     with tempfile.TemporaryDirectory(prefix='delay_loop_') as tmp:
         params_file = write_params_file(params, Path(tmp) / 'params.yaml')
         try:
-            for name in ('recorder', 'relay', 'controller', 'plant'):
+            for name in ('recorder', 'relay', 'command_relay', 'controller', 'plant'):
                 if name not in params:
                     continue
+                rename = ['-r', f'__node:={name}'] if name == 'command_relay' else []
                 procs[name] = subprocess.Popen(
-                    [sys.executable, '-m', NODE_MODULES[name], '--ros-args',
+                    [sys.executable, '-m', NODE_MODULES[name], '--ros-args', *rename,
                      '--params-file', str(params_file)],
                     env=env, stdout=out, stderr=out, stdin=subprocess.DEVNULL)
             plant = procs['plant']
@@ -172,7 +184,7 @@ def launch(scenario: Scenario, bag: Path, *, overwrite: bool = False, record: bo
         except KeyboardInterrupt:
             print('launcher: interrupted, stopping every node', file=sys.stderr)
         finally:
-            for name in ('plant', 'controller', 'relay', 'recorder'):
+            for name in ('plant', 'controller', 'command_relay', 'relay', 'recorder'):
                 if name in procs:
                     result.returncodes[name] = _stop(procs[name], 15.0)
     result.wall_seconds = time.monotonic() - started
@@ -214,6 +226,8 @@ def run_main(argv: Sequence[str] | None, *, parser: Any) -> int:
         changes['controller_params'] = ctrl
         from .cli import channel_from_args
         changes['channel'] = channel_from_args(args, scenario.channel)
+        if args.command_delay is not None:
+            changes['command_delay'] = args.command_delay
         scenario = scenario.replace(**changes)
         scenario.channel_model()
         # Validate everything offline before starting processes.

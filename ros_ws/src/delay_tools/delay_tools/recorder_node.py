@@ -74,6 +74,8 @@ class RecorderNode(Node):
             **ro))
         self.declare_parameter('qos_depth', 1000, ParameterDescriptor(
             description='history depth of the subscriptions', **ro))
+        self.declare_parameter('extra_topics', [''], ParameterDescriptor(
+            description='more topics to record, each TOPIC=pkg/msg/Type (not waited for)', **ro))
         self.declare_parameter('flush_period', 1.0, ParameterDescriptor(
             description='wall seconds between chunk flushes: at most this much data is lost if '
                         'the recorder is killed (recover with python -m delay_tools recover)',
@@ -103,13 +105,25 @@ class RecorderNode(Node):
                               history='keep_last', depth=int(gp('qos_depth').value))
         self.subs: dict[str, Any] = {}
         self.received = 0
-        for topic, msgtype in LOOP_TOPICS.items():
+        self.topics = dict(LOOP_TOPICS)
+        self.extra: list[str] = []
+        for item in gp('extra_topics').value:
+            if not item:
+                continue
+            topic, sep, msgtype = str(item).partition('=')
+            if not sep or not topic.startswith('/'):
+                raise BagError(f'parameter extra_topics: expected /topic=pkg/msg/Type, got {item!r}')
+            self.topics[topic] = msgtype
+            self.extra.append(topic)
+        self.tick_topics = TICK_TOPICS + tuple(t for t in self.extra if t.startswith(
+            '/joint_command'))
+        for topic, msgtype in self.topics.items():
             self.writer.add_topic(topic, msgtype, offered_qos_profiles=depth_yaml)
         self.expected_ticks: int | None = None
         self.plant_done_wall: float | None = None
         self.finished: Future = Future()
         self.check: dict[str, Any] = {}
-        for topic in LOOP_TOPICS:
+        for topic in self.topics:
             if topic not in GATE_TOPICS:
                 self._subscribe(topic)
         self._gate_timer = self.create_timer(0.01, self._open_gate_when_matched,
@@ -119,10 +133,10 @@ class RecorderNode(Node):
         self.create_timer(1.0, self._publish_status, clock=steady_clock())
         self.create_timer(float(gp('flush_period').value), self.writer.flush,
                           clock=steady_clock())
-        self.get_logger().info(f'recording {len(LOOP_TOPICS)} topics into {output}')
+        self.get_logger().info(f'recording {len(self.topics)} topics into {output}')
 
     def _subscribe(self, topic: str) -> None:
-        msg_class = import_message_type(LOOP_TOPICS[topic])
+        msg_class = import_message_type(self.topics[topic])
 
         def on_message_info(data: bytes, info: Any, topic: str = topic) -> None:
             received = int(info.get('received_timestamp', 0)) or time.time_ns()
@@ -150,7 +164,8 @@ class RecorderNode(Node):
     def _open_gate_when_matched(self) -> None:
         if bool(self.get_parameter('require_publishers').value):
             for topic, sub in self.subs.items():
-                if topic != '/diagnostics' and sub.get_publisher_count() < 1:
+                if topic != '/diagnostics' and topic not in self.extra and \
+                        sub.get_publisher_count() < 1:
                     return
         self._gate_timer.cancel()
         for topic in GATE_TOPICS:
@@ -175,7 +190,7 @@ class RecorderNode(Node):
             return
         counts = self.writer.message_counts
         complete = self.expected_ticks is not None and self.expected_ticks >= 0 and all(
-            counts.get(t, 0) >= self.expected_ticks for t in TICK_TOPICS)
+            counts.get(t, 0) >= self.expected_ticks for t in self.tick_topics)
         timed_out = time.monotonic() - self.plant_done_wall > \
             float(self.get_parameter('drain_timeout').value)
         if complete or timed_out or self.expected_ticks == -1:
@@ -191,7 +206,7 @@ class RecorderNode(Node):
         elif self.expected_ticks < 0:
             problems.append(f"the plant stopped with an error: {self.check.get('plant_error')}")
         else:
-            for topic in TICK_TOPICS:
+            for topic in self.tick_topics:
                 if counts.get(topic, 0) != self.expected_ticks:
                     problems.append(f'{topic}: {counts.get(topic, 0)} recorded, '
                                     f'{self.expected_ticks} published')

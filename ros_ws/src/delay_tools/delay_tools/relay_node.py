@@ -31,8 +31,8 @@ from .errors import RelayError
 class RelayNode(Node):
     """Holds every message of ``input_topic`` for ``delay`` seconds, then publishes it."""
 
-    def __init__(self, **kwargs: Any) -> None:
-        super().__init__('relay', **kwargs)
+    def __init__(self, node_name: str = 'relay', **kwargs: Any) -> None:
+        super().__init__(node_name, **kwargs)
         self.declare_parameter('input_topic', '/joint_states', ParameterDescriptor(
             description='topic to delay', read_only=True))
         self.declare_parameter('output_topic', '/joint_states/delayed', ParameterDescriptor(
@@ -103,7 +103,7 @@ class RelayNode(Node):
             f'order {self.model.order}, seed {self.model.seed}')
 
     def _publish_status(self) -> None:
-        self.diag_pub.publish(diagnostic_array('relay', 'running', {
+        self.diag_pub.publish(diagnostic_array(self.get_name(), 'running', {
             'relayed': self.relayed, 'rejected': self.rejected, 'pending': self.line.pending,
             'dropped': self.channel.dropped, 'superseded': self.line.superseded,
             'delay_ns': self.line.delay_ns, 'channel': self.model.kind, 'seed': self.model.seed}))

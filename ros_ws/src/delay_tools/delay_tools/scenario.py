@@ -31,6 +31,8 @@ class Scenario:
             :class:`delay_tools.channel.ChannelModel`: kind, jitter, delay_min, delay_max,
             gamma_shape, dropout, drop_probability, p_good_to_bad, p_bad_to_good, loss_good,
             loss_bad, order, seed).
+        command_delay: constant delay of a second relay on the command path (input delay), s;
+            0 = no command relay.
     """
 
     model: str = 'arm2dof'
@@ -45,12 +47,15 @@ class Scenario:
     controller: str = 'computed_torque'
     controller_params: dict[str, Any] = field(default_factory=dict)
     channel: dict[str, Any] = field(default_factory=dict)
+    command_delay: float = 0.0
 
     def __post_init__(self) -> None:
         if not self.duration > 0:
             raise ScenarioError(f'duration must be > 0 s, got {self.duration!r}')
         if not self.delay >= 0:
             raise ScenarioError(f'delay must be >= 0 s, got {self.delay!r}')
+        if not self.command_delay >= 0:
+            raise ScenarioError(f'command_delay must be >= 0 s, got {self.command_delay!r}')
         if not self.rate_hz > 0:
             raise ScenarioError(f'rate_hz must be > 0, got {self.rate_hz!r}')
 
@@ -110,7 +115,7 @@ class Scenario:
                 except (TypeError, ValueError):
                     raise ScenarioError(f'{source}: {key} must be a list of numbers, got {value!r}') \
                         from None
-        for key in ('rate_hz', 'duration', 'delay'):
+        for key in ('rate_hz', 'duration', 'delay', 'command_delay'):
             if key in clean:
                 try:
                     clean[key] = float(clean[key])

@@ -33,7 +33,8 @@ class SimulationResult:
     effort applied over [t_{k-1}, t_k) (zero at k = 0; what /joint_states carries in ``effort``);
     ``delayed_stamp_ns``/``delayed_position``/``delayed_velocity``: what the relay released at t_k
     (/joint_states/delayed); ``command``: the law's effort for t_k (/joint_command), unsaturated;
-    ``reference_*``: the reference the law used at t_k (/reference).
+    ``reference_*``: the reference the law used at t_k (/reference). With a command delay the
+    plant applies the command the command relay released at t_k (``applied_effort`` shows it).
     """
 
     joint_names: tuple[str, ...]
@@ -64,6 +65,8 @@ def simulate(scenario: Scenario) -> SimulationResult:
     channel_model = scenario.channel_model()
     channel = Channel(channel_model)
     line: DelayLine[Measurement] = DelayLine(scenario.delay_ns, order=channel_model.order)
+    command_line: DelayLine[np.ndarray] | None = DelayLine(
+        int(round(scenario.command_delay * 1e9))) if scenario.command_delay > 0 else None
     n = stepper.n_joints
     steps = scenario.ticks
     state = np.concatenate((np.asarray(scenario.initial_position, dtype=np.float64),
@@ -98,8 +101,11 @@ def simulate(scenario: Scenario) -> SimulationResult:
         out['reference_position'][k] = command.reference.position
         out['reference_velocity'][k] = command.reference.velocity
         out['reference_acceleration'][k] = command.reference.acceleration
+        effort = command.effort
+        if command_line is not None:
+            effort = command_line.push_and_release(t_ns, command.effort)[1]
         if k < steps:
-            applied = stepper.saturate(command.effort)
+            applied = stepper.saturate(effort)
             state = stepper.step(t_ns, state, applied)
     return SimulationResult(joint_names=tuple(model.joint_names), stamp_ns=stamps,
                             delayed_stamp_ns=delayed_stamps, **out)
