@@ -34,6 +34,10 @@ from .factory import make_law
 from .laws import Command, Measurement
 
 
+#: |q| or |qd| above this (rad, rad/s) is not a measurement but corruption.
+MAX_ABS_STATE = 1.0e6
+
+
 def parse_joint_state(msg: JointState, joint_names: list[str]) -> Measurement:
     """A validated :class:`Measurement` from a JointState (reordered to ``joint_names``).
 
@@ -55,6 +59,11 @@ def parse_joint_state(msg: JointState, joint_names: list[str]) -> Measurement:
         velocity = [velocity[i] for i in order]
     if not all(math.isfinite(v) for v in position + velocity):
         raise LawError(f'non-finite state: position {position}, velocity {velocity}')
+    if any(abs(v) > MAX_ABS_STATE for v in position + velocity):
+        raise LawError(f'absurd state (|value| > {MAX_ABS_STATE:g}): position {position}, '
+                       f'velocity {velocity}')
+    if len(set(names)) != len(names):
+        raise LawError(f'duplicate joint names {names}')
     return Measurement(ns_from_stamp(msg.header.stamp), np.array(position), np.array(velocity))
 
 

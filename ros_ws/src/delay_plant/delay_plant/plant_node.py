@@ -76,6 +76,12 @@ class PlantNode(Node):
         p('min_clock_subscribers', 1, _descriptor(
             'matched /clock subscriptions required before tick 0', int_range=(0, 100)))
         p('qos_depth', 1000, _descriptor('history depth of the loop topics', int_range=(1, 100000)))
+        p('max_abs_command', 1.0e6, _descriptor(
+            'commands with any |effort| above this are rejected as absurd (N m); below it they '
+            'are saturated to effort_limit', float_range=(0.0, 1.0e300)))
+        p('max_command_age', 1.0, _descriptor(
+            'realtime: commands stamped more than this before now are rejected, s',
+            float_range=(0.0, 1.0e6)))
         p('watchdog_periods', 50, _descriptor(
             'realtime: periods without a valid command before the safe effort is applied',
             int_range=(1, 1000000)))
@@ -149,6 +155,8 @@ class PlantNode(Node):
         if self.safe_effort == 'gravity' and not hasattr(self.model, 'gravity'):
             raise PlantError(f'safe_effort gravity: model {self.model.name} has no gravity term')
         self.watchdog_periods = int(gp('watchdog_periods').value)
+        self.max_abs_command = float(gp('max_abs_command').value)
+        self.max_command_age_ns = int(float(gp('max_command_age').value) * 1e9)
         self.last_command_tick = 0
         self.watchdog_active = False
         self.watchdog_episodes = 0
@@ -233,7 +241,21 @@ class PlantNode(Node):
             effort = [effort[names.index(j)] for j in self.joint_names]
         if not all(math.isfinite(v) for v in effort):
             raise CommandError(f'/joint_command effort is not finite: {effort}')
-        return ns_from_stamp(msg.header.stamp), effort
+        if any(abs(v) > self.max_abs_command for v in effort):
+            raise CommandError(f'/joint_command effort {effort} exceeds max_abs_command '
+                               f'{self.max_abs_command:g} (absurd, not saturated)')
+        if len(set(names)) != len(names):
+            raise CommandError(f'/joint_command has duplicate joint names {names}')
+        stamp_ns = ns_from_stamp(msg.header.stamp)
+        if self.mode == 'realtime':
+            now = self._t_ns()
+            if stamp_ns > now:
+                raise CommandError(f'/joint_command stamp {stamp_ns * 1e-9:.6f} s is in the future '
+                                   f'(now {now * 1e-9:.6f} s)')
+            if now - stamp_ns > self.max_command_age_ns:
+                raise CommandError(f'/joint_command stamp {stamp_ns * 1e-9:.6f} s is older than '
+                                   f'max_command_age ({self.max_command_age_ns * 1e-9:g} s)')
+        return stamp_ns, effort
 
     def _on_effort_array(self, msg: Float64MultiArray) -> None:
         """ros2_control-style input: efforts in ``effort_joint_order``; no stamp, so in lockstep
@@ -247,6 +269,9 @@ class PlantNode(Node):
             effort = [data[order.index(j)] for j in self.joint_names]
             if not all(math.isfinite(v) for v in effort):
                 raise CommandError(f'/effort_controller/commands is not finite: {data}')
+            if any(abs(v) > self.max_abs_command for v in effort):
+                raise CommandError(f'/effort_controller/commands {data} exceeds max_abs_command '
+                                   f'{self.max_abs_command:g}')
         except CommandError as exc:
             self.rejected += 1
             self.get_logger().warn(f'rejected command: {exc}', throttle_duration_sec=1.0)
