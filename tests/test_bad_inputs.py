@@ -241,7 +241,7 @@ def test_bad_parameters_refuse_to_start(target, what, argv, needle) -> None:
     assert result.returncode != 0
     text = result.stdout + result.stderr
     assert needle in text, text[-2000:]
-    assert 'Traceback' not in text or 'Exception' in text
+    assert 'Traceback' not in text
     ROWS.append((target, what, f'refuses to start (exit {result.returncode}), names {needle!r}'))
 
 

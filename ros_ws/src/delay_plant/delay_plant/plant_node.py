@@ -22,6 +22,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.duration import Duration
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.task import Future
@@ -432,7 +433,7 @@ def main(args: Sequence[str] | None = None) -> int:
             pub.wait_for_all_acked(Duration(seconds=2.0))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except PlantError as exc:
+    except (PlantError, ParameterException, ValueError) as exc:
         print(f'plant: {exc}', file=sys.stderr)
         return 2
     finally:

@@ -22,6 +22,7 @@ from typing import Any, Sequence
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
@@ -260,7 +261,7 @@ def main(args: Sequence[str] | None = None) -> int:
         drain(executor, node, limit=float(node.get_parameter('drain_timeout').value))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except DelayToolsError as exc:
+    except (DelayToolsError, ParameterException, ValueError) as exc:
         print(f'recorder: {exc}', file=sys.stderr)
         return 2
     finally:
