@@ -17,15 +17,19 @@ def set_ros_environment_defaults() -> None:
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
 
-def loop_qos(depth: int = LOOP_QOS_DEPTH) -> QoSProfile:
+def loop_qos(depth: int = LOOP_QOS_DEPTH, *, history: bool = True) -> QoSProfile:
     """QoS of every loop topic: reliable, transient-local, keep-last ``depth``.
 
     Transient-local lets a subscriber that matches a moment late (the recorder, say) still get the
-    first samples; reliable + depth keeps bursts; lockstep bounds what is in flight.
+    first samples; reliable + depth keeps bursts; lockstep bounds what is in flight. A subscriber
+    that must not replay history when it (re)starts - the relay: a restarted relay would flood the
+    controller with old samples - asks ``history=False`` (volatile; compatible with the
+    transient-local publishers).
     """
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
                       reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if history
+                      else DurabilityPolicy.VOLATILE)
 
 
 def steady_clock() -> RosClock:

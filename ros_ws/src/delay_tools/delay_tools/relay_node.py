@@ -92,8 +92,11 @@ class RelayNode(Node):
         self.rejected = 0
         qos = loop_qos(int(gp('qos_depth').value))
         self.publisher = self.create_publisher(msg_class, str(gp('output_topic').value), qos)
+        # Volatile input: the plant waits for this subscription to match before tick 0, and a
+        # restarted relay must not replay the plant's history as fresh samples.
         self.subscription = self.create_subscription(
-            msg_class, str(gp('input_topic').value), self._on_input, qos, raw=True)
+            msg_class, str(gp('input_topic').value), self._on_input,
+            loop_qos(int(gp('qos_depth').value), history=False), raw=True)
         if self.mode == 'realtime':
             self.clock_sub = self.create_subscription(Clock, '/clock', self._on_clock, qos)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos)

@@ -1,0 +1,114 @@
+"""Faults through real processes: a controller killed mid-run; two runs side by side."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from delay_tools.launch import NODE_MODULES, child_environment, node_parameters, \
+    write_params_file
+from delay_tools.scenario import Scenario
+
+pytestmark = [pytest.mark.multiprocess, pytest.mark.slow, pytest.mark.timeout(400)]
+
+
+def start(name: str, params_file: Path, env: dict, log: Path) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, '-m', NODE_MODULES[name], '--ros-args',
+                             '--params-file', str(params_file)], env=env,
+                            stdout=open(log, 'w'), stderr=subprocess.STDOUT)
+
+
+def test_controller_killed_mid_run_stops_the_plant_and_keeps_the_bag(tmp_path: Path) -> None:
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+    scenario = Scenario(duration=600.0, delay=0.1)  # far longer than the test: killed midway
+    bag = tmp_path / 'killed_controller'
+    params = node_parameters(scenario, bag)
+    params['plant']['command_timeout'] = 2.0
+    params_file = write_params_file(params, tmp_path / 'params.yaml')
+    env = child_environment()
+    env['ROS_DOMAIN_ID'] = str(int(os.environ.get('ROS_DOMAIN_ID', '100')) + 3)
+    procs = {name: start(name, params_file, env, tmp_path / f'{name}.log')
+             for name in ('recorder', 'relay', 'controller', 'plant')}
+    try:
+        end = time.monotonic() + 60
+        while 'graph matched' not in (tmp_path / 'plant.log').read_text():
+            assert time.monotonic() < end, (tmp_path / 'plant.log').read_text()
+            time.sleep(0.1)
+        time.sleep(1.5)
+        procs['controller'].send_signal(signal.SIGKILL)
+        assert procs['plant'].wait(30) == 1
+        assert procs['recorder'].wait(30) == 1   # bag closed; the count check flags the error
+    finally:
+        for proc in procs.values():
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+                try:
+                    proc.wait(10)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+    plant_log = (tmp_path / 'plant.log').read_text()
+    assert 'no /joint_command for tick' in plant_log
+    assert 'controller' in plant_log.split('no /joint_command for tick')[1].splitlines()[0]
+    assert (bag / 'metadata.yaml').is_file()
+    counts: dict[str, int] = {}
+    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        for conn, _, _ in reader.messages():
+            counts[conn.topic] = counts.get(conn.topic, 0) + 1
+        diag = [reader.deserialize(raw, c.msgtype) for c, _, raw in
+                reader.messages(connections=[c for c in reader.connections
+                                             if c.topic == '/diagnostics'])]
+    errors = [s for d in diag for s in d.status if s.name == 'plant' and s.level == 2]
+    assert errors, 'the plant error is in the bag'
+    published = int({kv.key: kv.value for kv in errors[-1].values}['ticks_published'])
+    assert published > 100
+    # Nothing recorded before the fault is lost: every tick the plant published is in the bag,
+    # and every tick but the last one (unanswered) has its command.
+    assert counts['/joint_states'] == counts['/clock'] == published
+    assert counts['/joint_states/delayed'] == published
+    assert counts['/joint_command'] == counts['/reference'] == published - 1
+
+
+def test_two_runs_at_once_never_see_each_other(tmp_path: Path, ros_context) -> None:
+    import rclpy
+    base = int(os.environ.get('ROS_DOMAIN_ID', '100'))
+    runs = []
+    for k in (1, 2):
+        env = dict(os.environ)
+        env['ROS_DOMAIN_ID'] = str(base + 10 + k)
+        bag = tmp_path / f'run{k}'
+        runs.append((bag, subprocess.Popen(
+            [sys.executable, '-m', 'delay_tools', 'run', '--duration', '3', '--delay',
+             str(0.05 * k), '--out', str(bag), '--json'], env=env, stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE, text=True)))
+    # A node on this test's own domain sees neither run.
+    watcher = rclpy.create_node('isolation_watcher', context=ros_context)
+    seen = 0
+    try:
+        while any(p.poll() is None for _, p in runs):
+            seen = max(seen, watcher.count_publishers('/joint_states'),
+                       watcher.count_subscribers('/joint_states'))
+            time.sleep(0.2)
+    finally:
+        watcher.destroy_node()
+    assert seen == 0
+    for k, (bag, proc) in enumerate(runs, start=1):
+        out, err = proc.communicate(timeout=60)
+        assert proc.returncode == 0, err[-2000:]
+        summary = json.loads(out)
+        for topic in ('/clock', '/joint_states', '/joint_states/delayed', '/joint_command',
+                      '/reference'):
+            assert summary['counts'][topic] == 3001, (k, topic)  # no cross-talk
+        from delay_tools.signals import load_signals
+        series = load_signals(bag).series
+        lag = series['/joint_states'].stamp_ns - series['/joint_states/delayed'].stamp_ns
+        assert lag[-1] == int(0.05 * k * 1e9)
+        assert np.all(np.diff(series['/joint_states'].stamp_ns) == 1_000_000)
