@@ -16,6 +16,9 @@ def _run_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument('--duration', type=float, help='simulated time, s (default 10)')
     p.add_argument('--delay', type=float, help='measurement delay d, s (default 0.1)')
     p.add_argument('--rate', type=float, help='control rate, Hz (default 1000)')
+    p.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep',
+                   help='lockstep (deterministic, default) or realtime (wall-clock timer, ZOH, '
+                   'watchdog)')
     p.add_argument('--kp', help='computed_torque kp, 1/s^2: one value or comma-separated per joint')
     p.add_argument('--kd', help='computed_torque kd, 1/s: one value or comma-separated per joint')
     p.add_argument('--reference-time', choices=('now', 'stamp'),

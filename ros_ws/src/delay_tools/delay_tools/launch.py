@@ -36,6 +36,8 @@ NODE_MODULES = {
 def node_parameters(scenario: Scenario, bag: Path, *, mode: str = 'lockstep',
                     record: bool = True, manifest: dict[str, Any] | None = None,
                     overwrite: bool = False) -> dict[str, dict[str, Any]]:
+    if mode not in ('lockstep', 'realtime'):
+        raise ScenarioError(f"mode must be 'lockstep' or 'realtime', got {mode!r}")
     """The ROS parameters of every node for ``scenario`` (node name -> parameter dict)."""
     ctrl = dict(scenario.controller_params)
     controller = {'controller': scenario.controller, 'model': scenario.model, 'mode': mode}
@@ -69,7 +71,7 @@ def node_parameters(scenario: Scenario, bag: Path, *, mode: str = 'lockstep',
         plant['command_pairing'] = 'sequence'
     if record:
         params['recorder'] = {
-            'output': str(bag), 'overwrite': overwrite,
+            'output': str(bag), 'overwrite': overwrite, 'mode': mode,
             'manifest_json': json.dumps(manifest or {}, sort_keys=True),
         }
         if scenario.command_delay > 0:
@@ -133,7 +135,7 @@ def _stop(proc: subprocess.Popen, timeout: float) -> int | None:
 
 def launch(scenario: Scenario, bag: Path, *, overwrite: bool = False, record: bool = True,
            log_stream: Any = None, timeout: float | None = None,
-           manifest: dict[str, Any] | None = None) -> LaunchResult:
+           manifest: dict[str, Any] | None = None, mode: str = 'lockstep') -> LaunchResult:
     """Run ``scenario`` through the ROS graph as four processes; the bag goes to ``bag``.
 
     Raises:
@@ -143,13 +145,13 @@ def launch(scenario: Scenario, bag: Path, *, overwrite: bool = False, record: bo
     if bag.exists() and any(bag.iterdir()) and not overwrite:
         raise ScenarioError(f'output {bag} exists; choose another --out or pass --overwrite')
     bag.parent.mkdir(parents=True, exist_ok=True)
-    run_manifest = {'scenario': scenario.to_dict(), 'mode': 'lockstep',
+    run_manifest = {'scenario': scenario.to_dict(), 'mode': mode,
                     'delay_model': scenario.channel_model().to_dict(),
                     'command_delay_model': {'kind': 'constant', 'delay': scenario.command_delay}
                     if scenario.command_delay > 0 else None}
     run_manifest.update(manifest or {})
     params = node_parameters(scenario, bag, record=record, manifest=run_manifest,
-                             overwrite=overwrite)
+                             overwrite=overwrite, mode=mode)
     env = child_environment()
     out = log_stream if log_stream is not None else sys.stderr
     result = LaunchResult(bag)
@@ -239,10 +241,10 @@ def run_main(argv: Sequence[str] | None, *, parser: Any) -> int:
                             effort_limit=scenario.effort_limit)
         make_law(scenario.controller, model, scenario.controller_params)
         bag = Path(args.out) if args.out else default_bag_path(scenario)
-        print(f'launcher: {scenario.controller} at d = {scenario.delay:g} s for '
+        print(f'launcher: {args.mode} {scenario.controller} at d = {scenario.delay:g} s for '
               f'{scenario.duration:g} s (ROS_DOMAIN_ID={child_environment()["ROS_DOMAIN_ID"]}) '
               f'-> {bag}', file=sys.stderr)
-        result = launch(scenario, bag, overwrite=args.overwrite)
+        result = launch(scenario, bag, overwrite=args.overwrite, mode=args.mode)
     except (DelayToolsError, ValueError) as exc:
         print(f'run: {exc}', file=sys.stderr)
         return 2

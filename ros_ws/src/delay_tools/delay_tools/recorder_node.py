@@ -75,6 +75,9 @@ class RecorderNode(Node):
             **ro))
         self.declare_parameter('qos_depth', 1000, ParameterDescriptor(
             description='history depth of the subscriptions', **ro))
+        self.declare_parameter('mode', 'lockstep', ParameterDescriptor(
+            description='lockstep: every loop topic has one message per tick; realtime: only '
+                        '/clock and /joint_states are checked against the plant\'s count', **ro))
         self.declare_parameter('extra_topics', [''], ParameterDescriptor(
             description='more topics to record, each TOPIC=pkg/msg/Type (not waited for)', **ro))
         self.declare_parameter('flush_period', 1.0, ParameterDescriptor(
@@ -118,6 +121,8 @@ class RecorderNode(Node):
             self.extra.append(topic)
         self.tick_topics = TICK_TOPICS + tuple(t for t in self.extra if t.startswith(
             '/joint_command'))
+        if str(gp('mode').value) == 'realtime':
+            self.tick_topics = GATE_TOPICS
         for topic, msgtype in self.topics.items():
             self.writer.add_topic(topic, msgtype, offered_qos_profiles=depth_yaml)
         self.expected_ticks: int | None = None
