@@ -13,7 +13,7 @@ from rclpy.parameter import Parameter
 
 from delay_controller.controller_node import ControllerNode
 from delay_plant.plant_node import PlantNode
-from delay_tools.launch import node_parameters
+from delay_tools.launch import node_parameters, scenario_manifest
 from delay_tools.recorder_node import RecorderNode
 from delay_tools.relay_node import RelayNode
 from delay_tools.scenario import Scenario
@@ -45,7 +45,7 @@ def run_graph(context: Any, scenario: Scenario, bag: Path, *,
     interleave differently from run to run). Returns the nodes.
     """
     classes = {**NODE_CLASSES, **(node_classes or {})}
-    params = node_parameters(scenario, bag)
+    params = node_parameters(scenario, bag, manifest=scenario_manifest(scenario))
     params['recorder']['message_info'] = False  # the EventsExecutor cannot deliver message info
     nodes = {}
     for name, values in params.items():

@@ -47,6 +47,11 @@ def test_launcher_exits_cleanly_and_prints_the_summary(launched) -> None:
         assert row['max_error'] <= 1.0 + 1e-9  # q_r(0) = [0, 1], q(0) = 0
         assert 0 < row['effort_peak'] <= 50.0
     assert 'count check ok' in proc.stderr
+    # run ends with the analysis of the bag it wrote
+    report = Path(summary['report'])
+    assert report == bag.parent / f'{bag.name}_analysis' / 'report.md' and report.is_file()
+    assert summary['verdict']['verdict'] == 'stable'
+    assert (report.parent / 'positions.png').stat().st_size > 10_000
 
 
 def test_every_tick_topic_has_one_message_per_tick(launched) -> None:

@@ -27,6 +27,8 @@ def _run_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument('--out', help='bag directory to create (default runs/<time>_<controller>_d<d>)')
     p.add_argument('--overwrite', action='store_true', help='replace an existing bag directory')
     p.add_argument('--json', action='store_true', help='print the summary as one JSON object')
+    p.add_argument('--no-analysis', action='store_true',
+                   help='skip the analysis report (<bag>_analysis/report.md + plots) at the end')
     return p
 
 
@@ -129,6 +131,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     bench_p.add_argument('--steps', type=int, default=3000, help='ticks per measurement')
     bench_p.add_argument('--repeats', type=int, default=3, help='repetitions (medians reported)')
     bench_p.add_argument('--json', action='store_true', help='print one JSON object')
+    from .analyze_cli import add_parsers as add_analysis_parsers
+    add_analysis_parsers(sub)
     rec_p = sub.add_parser('recover', help='rebuild a readable bag after the recorder was killed',
                            description='Copy every complete chunk of a cut-short MCAP bag into '
                            'a new bag (default: BAG_recovered) and say how many messages were '
@@ -145,6 +149,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.command == 'sim':
         return _sim_main(args)
+    if args.command in ('analyze', 'compare'):
+        from .analyze_cli import main as analysis_main
+        return analysis_main(args)
     if args.command == 'recover':
         from .recover import recover_main
         return recover_main(args)

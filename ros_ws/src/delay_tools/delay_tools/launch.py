@@ -93,6 +93,14 @@ def relay_parameters(scenario: Scenario, mode: str = 'lockstep') -> dict[str, An
     return params
 
 
+def scenario_manifest(scenario: Scenario, mode: str = 'lockstep') -> dict[str, Any]:
+    """What the bag manifest says about the scenario: parameters, mode, delay models."""
+    return {'scenario': scenario.to_dict(), 'mode': mode,
+            'delay_model': scenario.channel_model().to_dict(),
+            'command_delay_model': {'kind': 'constant', 'delay': scenario.command_delay}
+            if scenario.command_delay > 0 else None}
+
+
 def write_params_file(params: dict[str, dict[str, Any]], path: Path) -> Path:
     """A ROS 2 params file with one section per node name."""
     data = {name: {'ros__parameters': values} for name, values in params.items()}
@@ -145,10 +153,7 @@ def launch(scenario: Scenario, bag: Path, *, overwrite: bool = False, record: bo
     if bag.exists() and any(bag.iterdir()) and not overwrite:
         raise ScenarioError(f'output {bag} exists; choose another --out or pass --overwrite')
     bag.parent.mkdir(parents=True, exist_ok=True)
-    run_manifest = {'scenario': scenario.to_dict(), 'mode': mode,
-                    'delay_model': scenario.channel_model().to_dict(),
-                    'command_delay_model': {'kind': 'constant', 'delay': scenario.command_delay}
-                    if scenario.command_delay > 0 else None}
+    run_manifest = scenario_manifest(scenario, mode)
     run_manifest.update(manifest or {})
     params = node_parameters(scenario, bag, record=record, manifest=run_manifest,
                              overwrite=overwrite, mode=mode)
@@ -253,8 +258,20 @@ def run_main(argv: Sequence[str] | None, *, parser: Any) -> int:
         return 1
     summary = summarize(bag)
     summary['launch_wall_seconds'] = result.wall_seconds
+    if not args.no_analysis:
+        # The run ends with the analysis of the bag it just wrote: report and plots beside it.
+        from .analysis import analyze_bag
+        from .analyze_cli import report_dir, write_report
+        analysis = analyze_bag(bag)
+        report = write_report(analysis, report_dir(bag))
+        summary['report'] = str(report)
+        summary['verdict'] = analysis.summary.get('verdict')
     if args.json:
         print(json.dumps(summary, sort_keys=True))
     else:
         print(format_summary(summary))
+        if 'report' in summary:
+            verdict = summary['verdict'] or {}
+            print(f"verdict: {verdict.get('verdict')} ({verdict.get('reason')})")
+            print(f"report: {summary['report']}")
     return 0

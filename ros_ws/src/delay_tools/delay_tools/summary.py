@@ -57,16 +57,21 @@ def summarize(path: str | Path) -> dict[str, Any]:
     }
 
 
+def _cell(value: Any, fmt: str) -> str:
+    """``value`` formatted, or ``-`` when it is missing (``None``)."""
+    return '-' if value is None else format(value, fmt)
+
+
 def format_summary(summary: dict[str, Any]) -> str:
-    """A short table for the terminal."""
+    """A short table for the terminal (``-`` for a value the bag cannot give)."""
     lines = [f"bag: {summary['bag']}",
              f"{'joint':<10}{'rms error [rad]':>18}{'max error [rad]':>18}{'peak torque [N m]':>20}"]
     for name, row in summary['joints'].items():
-        lines.append(f"{name:<10}{row['rms_error']:>18.5f}{row['max_error']:>18.5f}"
-                     f"{row['effort_peak']:>20.3f}")
+        lines.append(f"{name:<10}{_cell(row['rms_error'], '.5f'):>18}"
+                     f"{_cell(row['max_error'], '.5f'):>18}{_cell(row['effort_peak'], '.3f'):>20}")
     loop = summary['loop']
     sps = loop['steps_per_second']
     rtf = loop['realtime_factor']
-    lines.append(f"ticks: {loop['ticks']}   steps/s: {sps:.0f}   real-time factor: {rtf:.3f}"
-                 if sps else f"ticks: {loop['ticks']}")
+    lines.append(f"ticks: {loop['ticks']}   steps/s: {sps:.0f}   real-time factor: "
+                 f"{_cell(rtf, '.3f')}" if sps else f"ticks: {loop['ticks']}")
     return '\n'.join(lines)
