@@ -27,7 +27,7 @@ def test_colcon_build_and_run_a_node_from_the_install_space(tmp_path: Path) -> N
         pytest.fail('colcon is not installed (requirements.txt: colcon-common-extensions)')
     src = tmp_path / 'src'
     shutil.copytree(ROOT / 'ros_ws' / 'src', src,
-                    ignore=shutil.ignore_patterns('*.egg-info', '__pycache__', 'build', 'install'))
+                    ignore=shutil.ignore_patterns('*.egg-info', '__pycache__', 'build', 'install', 'log'))
     env = dict(os.environ)
     build = subprocess.run([str(colcon), 'build', '--base-paths', 'src'], cwd=tmp_path, env=env,
                            capture_output=True, text=True, timeout=240, check=False)
@@ -49,6 +49,11 @@ def test_colcon_build_and_run_a_node_from_the_install_space(tmp_path: Path) -> N
     assert run.returncode == 0, run.stdout + run.stderr
     assert str(tmp_path / 'install' / 'delay_plant') in run.stdout  # the install space's copy
     assert 'finished: 51 ticks' in run.stderr
+    test = subprocess.run(['bash', '-c', f'source {tmp_path}/install/setup.bash && {colcon} test '
+                           f'--base-paths src && {colcon} test-result --all'], cwd=tmp_path,
+                          env=env, capture_output=True, text=True, timeout=240, check=False)
+    assert test.returncode == 0, test.stdout[-3000:] + test.stderr[-3000:]
+    assert 'Summary: 9 tests, 0 errors, 0 failures, 0 skipped' in test.stdout
 
 
 def test_dockerfile_is_hadolint_clean() -> None:

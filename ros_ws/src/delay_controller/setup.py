@@ -19,7 +19,7 @@ setup(
     maintainer_email='delay-loop@example.invalid',
     description='Control laws for delayed measurements and the controller node.',
     license='Apache-2.0',
-    tests_require=['pytest'],
+    extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
             'controller_node = delay_controller.controller_node:main',

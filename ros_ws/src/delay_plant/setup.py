@@ -20,7 +20,7 @@ setup(
     maintainer_email='delay-loop@example.invalid',
     description='Robot plant models (2-DOF arm, DC-motor joints) and the plant node.',
     license='Apache-2.0',
-    tests_require=['pytest'],
+    extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
             'plant_node = delay_plant.plant_node:main',

@@ -21,7 +21,7 @@ setup(
     maintainer_email='delay-loop@example.invalid',
     description='Delay relay, bag recorder, offline simulator, analysis and LMI tools.',
     license='Apache-2.0',
-    tests_require=['pytest'],
+    extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
             'relay_node = delay_tools.relay_node:main',
