@@ -26,6 +26,9 @@ else
     echo "test.sh: npm not found; the JS reader test will fail" >&2
 fi
 
+# Small dense eigenproblems (LMI certificates, DDE spectra) are faster single-threaded on 2 cores.
+export OPENBLAS_NUM_THREADS="${OPENBLAS_NUM_THREADS:-1}"
+
 set +e
 "$PY" -m pytest "$@"
 status=$?

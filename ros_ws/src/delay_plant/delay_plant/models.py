@@ -10,6 +10,7 @@ from numpy.typing import NDArray
 
 from . import arm2dof
 from .errors import ModelError
+from .motor_joints import make_motor_joints
 
 FloatArray = NDArray[np.float64]
 
@@ -58,6 +59,7 @@ def _make_arm2dof(overrides: Mapping[str, float]) -> PlantModel:
 #: name -> factory(overrides) ; other models register here.
 MODEL_FACTORIES: dict[str, Callable[[Mapping[str, float]], PlantModel]] = {
     'arm2dof': _make_arm2dof,
+    'motor_joints': make_motor_joints,  # type: ignore[dict-item]
 }
 
 

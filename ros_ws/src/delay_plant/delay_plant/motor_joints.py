@@ -238,7 +238,8 @@ def make_motor_joints(overrides: Mapping[str, object]) -> MotorJointsPlant:
     load = load_torque(str(overrides.get('disturbance', 'zero')))
     if any(k in overrides for k in _LOAD_KEYS):
         try:
-            amplitude = float(overrides.get('disturbance_amplitude', load.amplitude))  # type: ignore[arg-type]
+            amplitude = float(overrides.get('disturbance_amplitude',  # type: ignore[arg-type]
+                                            load.amplitude))
             omega = float(overrides.get('disturbance_omega', load.omega))  # type: ignore[arg-type]
         except (TypeError, ValueError):
             raise ModelError('disturbance_amplitude and disturbance_omega must be numbers') from None
@@ -314,4 +315,4 @@ def feedforward_voltage(
     J = np.array([j.J_m for j in joints])
     B = np.array([j.B_m for j in joints])
     rK = np.array([j.r * j.K_m for j in joints])
-    return (J * qdd + B * qd) / rK
+    return np.asarray((J * qdd + B * qd) / rK, dtype=np.float64)
