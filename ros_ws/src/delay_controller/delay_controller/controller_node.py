@@ -31,8 +31,32 @@ from delay_plant.ros_common import diagnostic_array, loop_qos, ns_from_stamp, \
     stamp_from_ns, steady_clock
 
 from .errors import ControllerError, LawError
-from .factory import make_law
+from .factory import LAW_FACTORIES, law_defaults, make_law
 from .laws import Command, Measurement
+
+
+#: The law parameters the node declares: name -> (type, description with unit).
+LAW_PARAMETER_DOCS: dict[str, tuple[str, str]] = {
+    'kp': ('list', 'computed_torque: 1/s^2; pd: V/rad; per joint'),
+    'kd': ('list', 'computed_torque: 1/s; pd: V s/rad; per joint'),
+    'k1': ('list', 'delay_based: gain on e(t), V/rad, per joint'),
+    'k2': ('list', 'delay_based: gain on e(t - h), V/rad, per joint'),
+    'h': ('float', 'delay_based: intentional delay, s (a multiple of the period)'),
+    'rate_hz': ('float', 'delay_based: sample rate of the measurements, Hz'),
+    'reference': ('str', 'reference trajectory: bahrami ([sin t, cos 2t] rad) or trapezoid'),
+    'reference_time': ('str', "computed_torque: compare the measurement with q_r 'now' "
+                              "(standard controller) or at its 'stamp'"),
+    'trajectory_start': ('list', 'trapezoid: start positions, rad'),
+    'trajectory_goal': ('list', 'trapezoid: goal positions, rad'),
+    'trajectory_v_max': ('list', 'trapezoid: cruise speed, rad/s'),
+    'trajectory_a_max': ('list', 'trapezoid: acceleration, rad/s^2'),
+    'trajectory_t_start': ('float', 'trapezoid: start time of the motion, s'),
+}
+
+
+def model_overrides(node: Node) -> dict[str, Any]:
+    """The controller's model constants: the nominal model, unless parameters override it."""
+    return {}
 
 
 #: |q| or |qd| above this (rad, rad/s) is not a measurement but corruption.
@@ -81,15 +105,10 @@ class ControllerNode(Node):
         self.declare_parameter('mode', 'lockstep', ParameterDescriptor(
             description='lockstep (pair the n-th delayed sample with the n-th tick) or realtime',
             **ro))
-        self.declare_parameter('kp', [16.0, 16.0], ParameterDescriptor(
-            description='computed_torque: proportional gain per joint, 1/s^2', **ro))
-        self.declare_parameter('kd', [8.0, 8.0], ParameterDescriptor(
-            description='computed_torque: derivative gain per joint, 1/s', **ro))
-        self.declare_parameter('reference', 'bahrami', ParameterDescriptor(
-            description='reference trajectory: bahrami = [sin t, cos 2t] rad', **ro))
-        self.declare_parameter('reference_time', 'now', ParameterDescriptor(
-            description="computed_torque: compare the measurement with q_r at 'now' (standard "
-                        "controller) or at the measurement's 'stamp' (delay-aware)", **ro))
+        for name, (kind, description) in LAW_PARAMETER_DOCS.items():
+            unset: Any = {'list': [float('nan')], 'float': float('nan'), 'str': ''}[kind]
+            self.declare_parameter(name, unset, ParameterDescriptor(
+                description=description + ' (unset: the law\'s default)', **ro))
         self.declare_parameter('qos_depth', 1000, ParameterDescriptor(
             description='history depth of the loop topics', **ro))
         gp = self.get_parameter
@@ -97,12 +116,24 @@ class ControllerNode(Node):
         if self.mode not in ('lockstep', 'realtime'):
             raise ControllerError(f"parameter mode must be 'lockstep' or 'realtime', "
                                   f"got {self.mode!r}")
-        model = make_model(str(gp('model').value))
+        model = make_model(str(gp('model').value), model_overrides(self))
         self.joint_names = list(model.joint_names)
-        law_params = {'kp': list(gp('kp').value), 'kd': list(gp('kd').value),
-                      'reference': str(gp('reference').value),
-                      'reference_time': str(gp('reference_time').value)}
-        self.law = make_law(str(gp('controller').value), model, law_params)
+        law_name = str(gp('controller').value)
+        accepted = law_defaults(law_name) if law_name in LAW_FACTORIES else {}
+        law_params: dict[str, Any] = {}
+        for name, (kind, _) in LAW_PARAMETER_DOCS.items():
+            value = gp(name).value
+            is_set = (kind == 'list' and not all(math.isnan(v) for v in value)) or \
+                (kind == 'float' and not math.isnan(value)) or (kind == 'str' and value != '')
+            if is_set:
+                if name not in accepted:
+                    raise ControllerError(f'parameter {name} does not apply to controller '
+                                          f'{law_name!r} (it takes {sorted(accepted)})')
+                law_params[name] = list(value) if kind == 'list' else value
+        if 'rate_hz' in accepted and 'rate_hz' not in law_params:
+            raise ControllerError(f'controller {law_name!r} needs rate_hz (the sample period '
+                                  'its intentional delay h is a multiple of)')
+        self.law = make_law(law_name, model, law_params)
         self.ticks: Deque[int] = deque()
         self.samples: Deque[Measurement | None] = deque()
         self.last_valid: Measurement | None = None

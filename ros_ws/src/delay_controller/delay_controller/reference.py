@@ -28,4 +28,18 @@ def bahrami_reference(t: float) -> ReferenceSample:
     )
 
 
+def trapezoid_reference(*, start, goal, v_max, a_max, t_start: float = 0.0):
+    """A trapezoidal-velocity rest-to-rest reference per joint (see gomez_laws)."""
+    from .gomez_laws import TrapezoidalProfile
+    profile = TrapezoidalProfile(start=start, goal=goal, v_max=v_max, a_max=a_max,
+                                 t_start=t_start)
+
+    def sample(t: float) -> ReferenceSample:
+        q, qd, qdd = profile.sample(t)
+        return ReferenceSample(position=np.asarray(q, dtype=np.float64),
+                               velocity=np.asarray(qd, dtype=np.float64),
+                               acceleration=np.asarray(qdd, dtype=np.float64))
+    return sample
+
+
 REFERENCES = {'bahrami': bahrami_reference}

@@ -33,6 +33,7 @@ from std_msgs.msg import Float64MultiArray
 from .errors import CommandError, PlantError
 from .models import make_model
 from .plant import PlantStepper
+from .sensor import NoiseModel, NoiseSource
 from .ros_common import loop_qos, ns_from_stamp, set_ros_environment_defaults, \
     stamp_from_ns, steady_clock
 
@@ -64,7 +65,8 @@ class PlantNode(Node):
                                          float_range=(0.0, 1.0e7)))
         p('initial_position', [0.0, 0.0], _descriptor('q(0), rad'))
         p('initial_velocity', [0.0, 0.0], _descriptor('qd(0), rad/s'))
-        p('effort_limit', [50.0, 50.0], _descriptor('symmetric effort limit per joint, N m'))
+        p('effort_limit', [50.0, 50.0], _descriptor(
+            'symmetric effort limit per joint (N m for arm2dof, V for motor_joints)'))
         p('command_timeout', 10.0, _descriptor(
             'lockstep: wall-clock seconds to wait for a tick\'s command before failing',
             float_range=(0.01, 3600.0)))
@@ -99,15 +101,35 @@ class PlantNode(Node):
         for name in ('l1', 'l2', 'lc1', 'lc2', 'm1', 'm2', 'I1', 'I2'):
             p(f'arm2dof.{name}', float('nan'), _descriptor(
                 f'arm2dof constant {name} (SI); NaN keeps the paper value'))
+        for name, unit in (('J_m', 'kg m^2'), ('B_m', 'N m s/rad'), ('K_m', 'N m/V'), ('r', '-')):
+            p(f'motor_joints.{name}', [float('nan')], _descriptor(
+                f'motor_joints {name} per joint ({unit}); [NaN] keeps the PUMA values of Table 1'))
+        p('motor_joints.disturbance', 'sin10', _descriptor(
+            'motor_joints load torque tau_i(t): sin10 (sin(10 t) N m, the paper\'s) or zero'))
+        p('noise', 'none', _descriptor('position measurement noise: none, chirp or white'))
+        p('noise_amplitude', 0.03, _descriptor('chirp amplitude / white standard deviation, rad',
+                                               float_range=(0.0, 1.0e3)))
+        p('noise_f0', 1.0, _descriptor('chirp start frequency, Hz', float_range=(1e-6, 1e6)))
+        p('noise_f1', 100.0, _descriptor('chirp end frequency, Hz', float_range=(1e-6, 1e6)))
+        p('noise_windows', [-1.0, -1.0], _descriptor(
+            'noise time windows [start0, end0, start1, end1, ...] s; [-1.0, -1.0] = whole run'))
+        p('noise_seed', 0, _descriptor('seed of the white noise generator', int_range=(0, 2**31)))
 
         gp = self.get_parameter
-        overrides = {name: gp(f'arm2dof.{name}').value
-                     for name in ('l1', 'l2', 'lc1', 'lc2', 'm1', 'm2', 'I1', 'I2')
-                     if not math.isnan(gp(f'arm2dof.{name}').value)}
+        model_name = str(gp('model').value)
+        if model_name == 'motor_joints':
+            overrides: dict[str, Any] = {
+                name: list(gp(f'motor_joints.{name}').value) for name in ('J_m', 'B_m', 'K_m', 'r')
+                if not all(math.isnan(v) for v in gp(f'motor_joints.{name}').value)}
+            overrides['disturbance'] = str(gp('motor_joints.disturbance').value)
+        else:
+            overrides = {name: gp(f'arm2dof.{name}').value
+                         for name in ('l1', 'l2', 'lc1', 'lc2', 'm1', 'm2', 'I1', 'I2')
+                         if not math.isnan(gp(f'arm2dof.{name}').value)}
         self.mode = str(gp('mode').value)
         if self.mode not in ('lockstep', 'realtime'):
             raise PlantError(f"parameter mode must be 'lockstep' or 'realtime', got {self.mode!r}")
-        self.model = make_model(str(gp('model').value), overrides)
+        self.model = make_model(model_name, overrides)
         self.stepper = PlantStepper.create(
             self.model, rate_hz=float(gp('rate_hz').value), substeps=int(gp('substeps').value),
             effort_limit=list(gp('effort_limit').value))
@@ -118,6 +140,10 @@ class PlantNode(Node):
             raise PlantError(f'parameters initial_position/initial_velocity need {n} entries, '
                              f'got {q0.shape[0]} and {qd0.shape[0]}')
         self.joint_names = list(self.model.joint_names)
+        self.noise = NoiseSource(NoiseModel.from_flat_windows(
+            flat=list(gp('noise_windows').value), kind=str(gp('noise').value),
+            amplitude=float(gp('noise_amplitude').value), f0=float(gp('noise_f0').value),
+            f1=float(gp('noise_f1').value), seed=int(gp('noise_seed').value)), n)
         self.state = np.concatenate((q0, qd0))
         self.applied = np.zeros(n)
         self.last_ticks = int(round(float(gp('duration').value) * float(gp('rate_hz').value)))
@@ -137,6 +163,9 @@ class PlantNode(Node):
         self.clock_pub = self.create_publisher(Clock, '/clock', qos)
         self.state_pub = self.create_publisher(JointState, '/joint_states', qos)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos)
+        # With a noisy sensor the exact state is published too, for analysis only.
+        self.truth_pub = self.create_publisher(JointState, '/joint_states/true', qos) \
+            if self.noise.model.kind != 'none' else None
         self.command_topic = str(gp('command_topic').value)
         self.command_pairing = str(gp('command_pairing').value)
         if self.command_pairing not in ('stamp', 'sequence'):
@@ -218,9 +247,14 @@ class PlantNode(Node):
         msg = JointState()
         msg.header.stamp = stamp
         msg.name = self.joint_names
-        msg.position = self.state[:n].tolist()
         msg.velocity = self.state[n:].tolist()
         msg.effort = self.applied.tolist()
+        if self.truth_pub is not None:
+            msg.position = self.state[:n].tolist()
+            self.truth_pub.publish(msg)  # ground truth first, then the sensor's reading
+            msg.position = (self.state[:n] + self.noise.sample(t_ns * 1e-9)).tolist()
+        else:
+            msg.position = self.state[:n].tolist()
         self.state_pub.publish(msg)
         self.published += 1
         self.awaiting = True

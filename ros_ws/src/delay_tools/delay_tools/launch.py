@@ -36,18 +36,25 @@ NODE_MODULES = {
 def node_parameters(scenario: Scenario, bag: Path, *, mode: str = 'lockstep',
                     record: bool = True, manifest: dict[str, Any] | None = None,
                     overwrite: bool = False) -> dict[str, dict[str, Any]]:
+    """The ROS parameters of every node for ``scenario`` (node name -> parameter dict)."""
     if mode not in ('lockstep', 'realtime'):
         raise ScenarioError(f"mode must be 'lockstep' or 'realtime', got {mode!r}")
-    """The ROS parameters of every node for ``scenario`` (node name -> parameter dict)."""
-    ctrl = dict(scenario.controller_params)
-    controller = {'controller': scenario.controller, 'model': scenario.model, 'mode': mode}
-    for key in ('kp', 'kd'):
-        if key in ctrl:
-            value = ctrl.pop(key)
-            controller[key] = [float(v) for v in value] if isinstance(value, (list, tuple)) \
-                else [float(value)] * len(scenario.initial_position)
-    controller.update(ctrl)
-    plant = {
+    n = len(scenario.initial_position)
+    controller: dict[str, Any] = {'controller': scenario.controller, 'model': scenario.model,
+                                  'mode': mode}
+    for key, value in scenario.controller_params.items():
+        if isinstance(value, (list, tuple)):
+            controller[key] = [float(v) for v in value]
+        elif key in ('kp', 'kd', 'k1', 'k2', 'trajectory_start', 'trajectory_goal',
+                     'trajectory_v_max', 'trajectory_a_max'):
+            controller[key] = [float(value)] * n
+        elif isinstance(value, (int, float)) and not isinstance(value, bool):
+            controller[key] = float(value)
+        else:
+            controller[key] = value
+    if scenario.controller == 'delay_based':
+        controller['rate_hz'] = float(scenario.rate_hz)
+    plant: dict[str, Any] = {
         'model': scenario.model, 'mode': mode, 'rate_hz': float(scenario.rate_hz),
         'substeps': int(scenario.substeps), 'duration': float(scenario.duration),
         'initial_position': [float(v) for v in scenario.initial_position],
@@ -57,7 +64,19 @@ def node_parameters(scenario: Scenario, bag: Path, *, mode: str = 'lockstep',
         'min_clock_subscribers': 2 if record else 1,
     }
     for key, value in scenario.model_params.items():
-        plant[f'{scenario.model}.{key}'] = float(value)
+        if isinstance(value, str):
+            plant[f'{scenario.model}.{key}'] = value
+        elif isinstance(value, (list, tuple)):
+            plant[f'{scenario.model}.{key}'] = [float(v) for v in value]
+        elif scenario.model == 'motor_joints':
+            plant[f'{scenario.model}.{key}'] = [float(value)] * n
+        else:
+            plant[f'{scenario.model}.{key}'] = float(value)
+    noise = scenario.noise_model()
+    if noise.kind != 'none':
+        plant.update({'noise': noise.kind, 'noise_amplitude': float(noise.amplitude),
+                      'noise_f0': float(noise.f0), 'noise_f1': float(noise.f1),
+                      'noise_windows': noise.flat_windows(), 'noise_seed': int(noise.seed)})
     params = {
         'plant': plant,
         'relay': relay_parameters(scenario, mode),
@@ -74,8 +93,13 @@ def node_parameters(scenario: Scenario, bag: Path, *, mode: str = 'lockstep',
             'output': str(bag), 'overwrite': overwrite, 'mode': mode,
             'manifest_json': json.dumps(manifest or {}, sort_keys=True),
         }
+        extra = []
         if scenario.command_delay > 0:
-            params['recorder']['extra_topics'] = ['/joint_command/delayed=sensor_msgs/msg/JointState']
+            extra.append('/joint_command/delayed=sensor_msgs/msg/JointState')
+        if noise.kind != 'none':
+            extra.append('/joint_states/true=sensor_msgs/msg/JointState')
+        if extra:
+            params['recorder']['extra_topics'] = extra
     return params
 
 
@@ -98,7 +122,8 @@ def scenario_manifest(scenario: Scenario, mode: str = 'lockstep') -> dict[str, A
     return {'scenario': scenario.to_dict(), 'mode': mode,
             'delay_model': scenario.channel_model().to_dict(),
             'command_delay_model': {'kind': 'constant', 'delay': scenario.command_delay}
-            if scenario.command_delay > 0 else None}
+            if scenario.command_delay > 0 else None,
+            'noise_model': scenario.noise_model().to_dict()}
 
 
 def write_params_file(params: dict[str, dict[str, Any]], path: Path) -> Path:

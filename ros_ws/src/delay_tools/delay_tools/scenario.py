@@ -31,6 +31,8 @@ class Scenario:
             :class:`delay_tools.channel.ChannelModel`: kind, jitter, delay_min, delay_max,
             gamma_shape, dropout, drop_probability, p_good_to_bad, p_bad_to_good, loss_good,
             loss_bad, order, seed).
+        noise: the plant's position noise (see :class:`delay_plant.sensor.NoiseModel`: kind none,
+            chirp or white; amplitude rad; f0, f1 Hz; windows [[start, end], ...] s; seed).
         command_delay: constant delay of a second relay on the command path (input delay), s;
             0 = no command relay.
     """
@@ -48,6 +50,7 @@ class Scenario:
     controller_params: dict[str, Any] = field(default_factory=dict)
     channel: dict[str, Any] = field(default_factory=dict)
     command_delay: float = 0.0
+    noise: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if not self.duration > 0:
@@ -72,6 +75,20 @@ class Scenario:
             raise ScenarioError(f'channel: {exc}') from None
         except RelayError as exc:
             raise ScenarioError(f'channel: {exc}') from None
+
+    def noise_model(self) -> 'NoiseModel':
+        """The plant's sensor noise model."""
+        from delay_plant.errors import ModelError
+        from delay_plant.sensor import NoiseModel
+        params = dict(self.noise)
+        if 'windows' in params:
+            params['windows'] = tuple(tuple(float(v) for v in w) for w in params['windows'])
+        try:
+            return NoiseModel(**params)
+        except TypeError as exc:
+            raise ScenarioError(f'noise: {exc}') from None
+        except ModelError as exc:
+            raise ScenarioError(f'noise: {exc}') from None
 
     @property
     def ticks(self) -> int:

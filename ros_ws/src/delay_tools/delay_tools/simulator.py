@@ -17,6 +17,7 @@ from delay_controller.factory import make_law
 from delay_controller.laws import Measurement
 from delay_plant.models import make_model
 from delay_plant.plant import PlantStepper
+from delay_plant.sensor import NoiseSource
 
 from .channel import Channel
 from .delay_line import DelayLine
@@ -29,7 +30,8 @@ FloatArray = NDArray[np.float64]
 class SimulationResult:
     """Arrays over ticks k = 0..N (shape (N+1,) or (N+1, n)); times in ns, SI values.
 
-    ``position``/``velocity``: the state sampled at t_k (/joint_states); ``applied_effort``: the
+    ``position``/``velocity``: the state sampled at t_k (/joint_states: with sensor noise in the
+    position); ``true_position``: the exact position (/joint_states/true when there is noise); ``applied_effort``: the
     effort applied over [t_{k-1}, t_k) (zero at k = 0; what /joint_states carries in ``effort``);
     ``delayed_stamp_ns``/``delayed_position``/``delayed_velocity``: what the relay released at t_k
     (/joint_states/delayed); ``command``: the law's effort for t_k (/joint_command), unsaturated;
@@ -40,6 +42,7 @@ class SimulationResult:
     joint_names: tuple[str, ...]
     stamp_ns: NDArray[np.int64]
     position: FloatArray
+    true_position: FloatArray
     velocity: FloatArray
     applied_effort: FloatArray
     delayed_stamp_ns: NDArray[np.int64]
@@ -52,8 +55,8 @@ class SimulationResult:
 
     @property
     def tracking_error(self) -> FloatArray:
-        """q(t_k) - q_r(t_k), shape (N+1, n), rad."""
-        return self.position - self.reference_position
+        """q(t_k) - q_r(t_k) with the exact q, shape (N+1, n), rad."""
+        return self.true_position - self.reference_position
 
 
 def simulate(scenario: Scenario) -> SimulationResult:
@@ -61,7 +64,11 @@ def simulate(scenario: Scenario) -> SimulationResult:
     model = make_model(scenario.model, scenario.model_params)
     stepper = PlantStepper.create(model, rate_hz=scenario.rate_hz, substeps=scenario.substeps,
                                   effort_limit=scenario.effort_limit)
-    law = make_law(scenario.controller, model, scenario.controller_params)
+    params = dict(scenario.controller_params)
+    if scenario.controller == 'delay_based':
+        params['rate_hz'] = scenario.rate_hz
+    law = make_law(scenario.controller, model, params)
+    noise = NoiseSource(scenario.noise_model(), len(model.joint_names))
     channel_model = scenario.channel_model()
     channel = Channel(channel_model)
     line: DelayLine[Measurement] = DelayLine(scenario.delay_ns, order=channel_model.order)
@@ -75,14 +82,17 @@ def simulate(scenario: Scenario) -> SimulationResult:
         raise ValueError(f'initial_position/initial_velocity must have {n} entries each')
     rows = steps + 1
     out = {name: np.zeros((rows, n)) for name in (
-        'position', 'velocity', 'applied_effort', 'delayed_position', 'delayed_velocity',
+        'position', 'true_position', 'velocity', 'applied_effort', 'delayed_position', 'delayed_velocity',
         'command', 'reference_position', 'reference_velocity', 'reference_acceleration')}
     stamps = np.zeros(rows, dtype=np.int64)
     delayed_stamps = np.zeros(rows, dtype=np.int64)
     applied = np.zeros(n)
     for k in range(rows):
         t_ns = k * stepper.period_ns
-        sample = Measurement(t_ns, state[:n].copy(), state[n:].copy())
+        true_position = state[:n].copy()
+        measured = true_position + noise.sample(t_ns * 1e-9) \
+            if noise.model.kind != 'none' else true_position
+        sample = Measurement(t_ns, measured, state[n:].copy())
         delay_ns = channel.draw()
         if delay_ns is None:
             line.note_dropped(t_ns, sample)
@@ -93,6 +103,7 @@ def simulate(scenario: Scenario) -> SimulationResult:
         stamps[k] = t_ns
         delayed_stamps[k] = stamp
         out['position'][k] = sample.position
+        out['true_position'][k] = true_position
         out['velocity'][k] = sample.velocity
         out['applied_effort'][k] = applied
         out['delayed_position'][k] = delayed.position
