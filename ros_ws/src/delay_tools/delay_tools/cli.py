@@ -133,6 +133,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     bench_p.add_argument('--json', action='store_true', help='print one JSON object')
     from .analyze_cli import add_parsers as add_analysis_parsers
     add_analysis_parsers(sub)
+    exp_p = sub.add_parser('experiment', help="a paper's experiment through the ROS graph",
+                           description='gomez: delay-based vs PD on both PUMA joints under the '
+                           'chirp noise, one lockstep 1 kHz run each, table + Figs. 1-2.')
+    exp_p.add_argument('paper', choices=('gomez',))
+    exp_p.add_argument('--out', default='runs/gomez_experiment',
+                       help='directory for the bags and figures (default runs/gomez_experiment)')
+    exp_p.add_argument('--duration', type=float, default=8.0, help='simulated time, s (8)')
+    exp_p.add_argument('--delay', type=float, default=0.0,
+                       help='extra measurement delay of the relay, s (0, as in the paper)')
+    exp_p.add_argument('--offline', action='store_true',
+                       help='use the offline simulator instead of the ROS graph')
+    exp_p.add_argument('--overwrite', action='store_true', help='replace existing bags')
+    exp_p.add_argument('--json', action='store_true', help='print one JSON object')
     rec_p = sub.add_parser('recover', help='rebuild a readable bag after the recorder was killed',
                            description='Copy every complete chunk of a cut-short MCAP bag into '
                            'a new bag (default: BAG_recovered) and say how many messages were '
@@ -152,6 +165,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command in ('analyze', 'compare'):
         from .analyze_cli import main as analysis_main
         return analysis_main(args)
+    if args.command == 'experiment':
+        from .gomez_experiment import experiment_main
+        return experiment_main(args)
     if args.command == 'recover':
         from .recover import recover_main
         return recover_main(args)
