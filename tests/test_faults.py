@@ -57,7 +57,8 @@ def test_controller_killed_mid_run_stops_the_plant_and_keeps_the_bag(tmp_path: P
                     proc.kill()
     plant_log = (tmp_path / 'plant.log').read_text()
     assert 'no /joint_command for tick' in plant_log
-    assert 'controller' in plant_log.split('no /joint_command for tick')[1].splitlines()[0]
+    line = plant_log.split('no /joint_command for tick')[1].splitlines()[0]
+    assert 'the controller (tick' in line and 'no /joint_command came back' in line
     assert (bag / 'metadata.yaml').is_file()
     counts: dict[str, int] = {}
     with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
@@ -74,7 +75,8 @@ def test_controller_killed_mid_run_stops_the_plant_and_keeps_the_bag(tmp_path: P
     # and every tick but the last one (unanswered) has its command.
     assert counts['/joint_states'] == counts['/clock'] == published
     assert counts['/joint_states/delayed'] == published
-    assert counts['/joint_command'] == counts['/reference'] == published - 1
+    assert counts['/joint_command'] == published - 1
+    assert published - 1 <= counts['/reference'] <= published  # killed between the two publishes?
 
 
 def test_two_runs_at_once_never_see_each_other(tmp_path: Path, ros_context) -> None:

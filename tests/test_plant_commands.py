@@ -113,7 +113,7 @@ def test_silent_controller_is_named_after_the_timeout(ros_context) -> None:
         executor.spin_until_future_complete(plant.finished, timeout_sec=30)
         assert plant.finished.result() is False
         assert 'no /joint_command for tick 0' in plant.error
-        assert 'relay' in plant.error  # no /joint_states/delayed publisher on this graph
+        assert 'is silent' in plant.error and 'the relay (0 samples released' in plant.error
     finally:
         executor.shutdown()
         plant.destroy_node()
@@ -125,12 +125,13 @@ def test_ros2_control_style_effort_array_is_length_checked_and_applied(ros_conte
     from std_msgs.msg import Float64MultiArray
     plant = PlantNode(context=ros_context, parameter_overrides=[
         Parameter('duration', value=0.002), Parameter('min_clock_subscribers', value=0),
-        Parameter('effort_joint_order', value=['joint2', 'joint1'])])
+        Parameter('effort_joint_order', value=['joint2', 'joint1']),
+        Parameter('command_source', value='effort_controller')])
     peer = rclpy.create_node('test_peer4', context=ros_context)
     states: list[JointState] = []
     peer.create_subscription(JointState, '/joint_states', states.append, loop_qos())
-    peer.create_publisher(JointState, '/joint_command', loop_qos())  # lockstep needs one
     pub = peer.create_publisher(Float64MultiArray, '/effort_controller/commands', loop_qos())
+    stray = peer.create_publisher(JointState, '/joint_command', loop_qos())
     executor = SingleThreadedExecutor(context=ros_context)
     executor.add_node(plant)
     executor.add_node(peer)
@@ -149,8 +150,9 @@ def test_ros2_control_style_effort_array_is_length_checked_and_applied(ros_conte
             executor.spin_once(timeout_sec=0.05)
         pub.publish(Float64MultiArray(data=[1.0, 2.0, 3.0]))
         pub.publish(Float64MultiArray(data=[math.nan, 2.0]))
+        stray.publish(_command(['joint1', 'joint2'], [1.0, 1.0]))  # not this run's source
         spin_for(0.5)
-        assert plant.rejected == 2 and plant.tick == 0
+        assert plant.rejected == 3 and plant.tick == 0
         pub.publish(Float64MultiArray(data=[-1.0, 12.0]))  # joint2, joint1
         spin_for(0.5)
         assert plant.tick == 1

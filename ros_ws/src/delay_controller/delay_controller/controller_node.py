@@ -25,6 +25,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
+from delay_plant.model_parameters import declare_model_parameters, model_overrides
 from delay_plant.models import make_model
 from delay_plant.ros_common import diagnostic_array, loop_qos, ns_from_stamp, \
     set_ros_environment_defaults, \
@@ -54,11 +55,6 @@ LAW_PARAMETER_DOCS: dict[str, tuple[str, str]] = {
 }
 
 
-def model_overrides(node: Node) -> dict[str, Any]:
-    """The controller's model constants: the nominal model, unless parameters override it."""
-    return {}
-
-
 #: |q| or |qd| above this (rad, rad/s) is not a measurement but corruption.
 MAX_ABS_STATE = 1.0e6
 
@@ -76,6 +72,8 @@ def parse_joint_state(msg: JointState, joint_names: list[str]) -> Measurement:
     if len(position) != n or len(velocity) != n:
         raise LawError(f'position/velocity need {n} entries, got {len(position)} and '
                        f'{len(velocity)}')
+    if len(set(names)) != len(names):
+        raise LawError(f'duplicate joint names {names}')
     if names != joint_names:
         if sorted(names) != sorted(joint_names) or len(names) != n:
             raise LawError(f'joint names {names} do not match the model\'s {joint_names}')
@@ -87,8 +85,6 @@ def parse_joint_state(msg: JointState, joint_names: list[str]) -> Measurement:
     if any(abs(v) > MAX_ABS_STATE for v in position + velocity):
         raise LawError(f'absurd state (|value| > {MAX_ABS_STATE:g}): position {position}, '
                        f'velocity {velocity}')
-    if len(set(names)) != len(names):
-        raise LawError(f'duplicate joint names {names}')
     return Measurement(ns_from_stamp(msg.header.stamp), np.array(position), np.array(velocity))
 
 
@@ -111,12 +107,17 @@ class ControllerNode(Node):
                 description=description + ' (unset: the law\'s default)', **ro))
         self.declare_parameter('qos_depth', 1000, ParameterDescriptor(
             description='history depth of the loop topics', **ro))
+        self.declare_parameter('min_command_subscribers', 1, ParameterDescriptor(
+            description='matched /joint_command readers required before the first answer '
+                        '(plant or command relay, + recorder)', **ro))
         gp = self.get_parameter
         self.mode = str(gp('mode').value)
         if self.mode not in ('lockstep', 'realtime'):
             raise ControllerError(f"parameter mode must be 'lockstep' or 'realtime', "
                                   f"got {self.mode!r}")
-        model = make_model(str(gp('model').value), model_overrides(self))
+        declare_model_parameters(self)  # the law's model: the plant's unless set otherwise
+        model_name = str(gp('model').value)
+        model = make_model(model_name, model_overrides(self, model_name))
         self.joint_names = list(model.joint_names)
         law_name = str(gp('controller').value)
         accepted = law_defaults(law_name) if law_name in LAW_FACTORIES else {}
@@ -141,11 +142,14 @@ class ControllerNode(Node):
         self.answered = 0
         self.rejected = 0
         self.qos = loop_qos(int(gp('qos_depth').value))
+        self.min_command_subscribers = int(gp('min_command_subscribers').value)
         self.clock_sub = self.create_subscription(Clock, '/clock', self._on_clock, self.qos)
         self.state_sub = self.create_subscription(JointState, '/joint_states/delayed',
                                                   self._on_delayed, self.qos)
-        self.command_pub = None
-        self.reference_pub = None
+        self.command_pub: Any = None
+        self.reference_pub: Any = None
+        self.ready = False
+        self.stopped: str | None = None
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', self.qos)
         self.create_timer(1.0, self._publish_status, clock=steady_clock())
         # Publishers appear only once our inputs are matched: the plant waits for the
@@ -154,11 +158,18 @@ class ControllerNode(Node):
                                               clock=steady_clock())
 
     def _create_outputs_when_matched(self) -> None:
-        if self.clock_sub.get_publisher_count() < 1 or self.state_sub.get_publisher_count() < 1:
+        if self.command_pub is None:
+            if self.clock_sub.get_publisher_count() < 1 or \
+                    self.state_sub.get_publisher_count() < 1:
+                return
+            self.reference_pub = self.create_publisher(JointState, '/reference', self.qos)
+            self.command_pub = self.create_publisher(JointState, '/joint_command', self.qos)
+        # Answer only once the command's readers (plant or command relay, recorder) are matched
+        # from our side: they may be volatile, and the first command must reach them.
+        if self.command_pub.get_subscription_count() < self.min_command_subscribers:
             return
         self._ready_timer.cancel()
-        self.reference_pub = self.create_publisher(JointState, '/reference', self.qos)
-        self.command_pub = self.create_publisher(JointState, '/joint_command', self.qos)
+        self.ready = True
         self.get_logger().info(f'{self.law.name} ready ({self.mode})')
         self._drain()
 
@@ -188,19 +199,32 @@ class ControllerNode(Node):
         if self.mode == 'lockstep':
             self.samples.append(sample)
             self._drain()
-        elif sample is not None and self.latest_clock_ns is not None:
+        elif sample is not None and self.latest_clock_ns is not None and self.ready:
             self._answer(self.latest_clock_ns, sample)
 
     def _drain(self) -> None:
-        if self.command_pub is None:
+        if not self.ready or self.stopped:
             return
         while self.ticks and self.samples:
             t_ns = self.ticks.popleft()
             sample = self.samples.popleft()
             if sample is None:
-                self.get_logger().error(f'no valid measurement yet for tick {t_ns} ns: skipped')
-                continue
+                self._stop(f'no valid measurement for tick {t_ns} ns (every delayed sample so '
+                           'far was malformed)')
+                return
+            if sample.stamp_ns > t_ns:
+                self._stop(f'lockstep pairing broken: the sample paired with tick {t_ns} ns is '
+                           f'stamped {sample.stamp_ns} ns, in the future; is a second relay '
+                           'publishing /joint_states/delayed on this ROS_DOMAIN_ID?')
+                return
             self._answer(t_ns, sample)
+
+    def _stop(self, reason: str) -> None:
+        """Stop answering (the plant then times out and names this node) and say why."""
+        self.stopped = reason
+        self.get_logger().error(reason)
+        self.diag_pub.publish(diagnostic_array('controller', reason, {
+            'answered': self.answered}, level=b'\x02'))
 
     def _answer(self, t_ns: int, sample: Measurement) -> None:
         command: Command = self.law.step(t_ns, sample)
@@ -215,7 +239,6 @@ class ControllerNode(Node):
         cmd.header.stamp = stamp
         cmd.name = self.joint_names
         cmd.effort = command.effort.tolist()
-        assert self.reference_pub is not None and self.command_pub is not None
         self.reference_pub.publish(ref)
         self.command_pub.publish(cmd)
         self.answered += 1

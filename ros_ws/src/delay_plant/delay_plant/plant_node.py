@@ -31,6 +31,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from .errors import CommandError, PlantError
+from .model_parameters import declare_model_parameters, model_overrides
 from .models import make_model
 from .plant import PlantStepper
 from .sensor import NoiseModel, NoiseSource
@@ -95,17 +96,13 @@ class PlantNode(Node):
         p('command_pairing', 'stamp', _descriptor(
             "lockstep: 'stamp' = the command must carry the tick's stamp; 'sequence' = the n-th "
             "command is the n-th tick's (behind a command-path delay relay; stamp <= tick)"))
+        p('command_source', 'joint_command', _descriptor(
+            'lockstep: which input answers a tick: joint_command (JointState, stamped) or '
+            'effort_controller (/effort_controller/commands, Float64MultiArray, unstamped)'))
         p('effort_joint_order', [''], _descriptor(
             'joint order of /effort_controller/commands (std_msgs/Float64MultiArray); '
             'empty = the model\'s joint order'))
-        for name in ('l1', 'l2', 'lc1', 'lc2', 'm1', 'm2', 'I1', 'I2'):
-            p(f'arm2dof.{name}', float('nan'), _descriptor(
-                f'arm2dof constant {name} (SI); NaN keeps the paper value'))
-        for name, unit in (('J_m', 'kg m^2'), ('B_m', 'N m s/rad'), ('K_m', 'N m/V'), ('r', '-')):
-            p(f'motor_joints.{name}', [float('nan')], _descriptor(
-                f'motor_joints {name} per joint ({unit}); [NaN] keeps the PUMA values of Table 1'))
-        p('motor_joints.disturbance', 'sin10', _descriptor(
-            'motor_joints load torque tau_i(t): sin10 (sin(10 t) N m, the paper\'s) or zero'))
+        declare_model_parameters(self)
         p('noise', 'none', _descriptor('position measurement noise: none, chirp or white'))
         p('noise_amplitude', 0.03, _descriptor('chirp amplitude / white standard deviation, rad',
                                                float_range=(0.0, 1.0e3)))
@@ -117,15 +114,7 @@ class PlantNode(Node):
 
         gp = self.get_parameter
         model_name = str(gp('model').value)
-        if model_name == 'motor_joints':
-            overrides: dict[str, Any] = {
-                name: list(gp(f'motor_joints.{name}').value) for name in ('J_m', 'B_m', 'K_m', 'r')
-                if not all(math.isnan(v) for v in gp(f'motor_joints.{name}').value)}
-            overrides['disturbance'] = str(gp('motor_joints.disturbance').value)
-        else:
-            overrides = {name: gp(f'arm2dof.{name}').value
-                         for name in ('l1', 'l2', 'lc1', 'lc2', 'm1', 'm2', 'I1', 'I2')
-                         if not math.isnan(gp(f'arm2dof.{name}').value)}
+        overrides = model_overrides(self, model_name)
         self.mode = str(gp('mode').value)
         if self.mode not in ('lockstep', 'realtime'):
             raise PlantError(f"parameter mode must be 'lockstep' or 'realtime', got {self.mode!r}")
@@ -171,8 +160,19 @@ class PlantNode(Node):
         if self.command_pairing not in ('stamp', 'sequence'):
             raise PlantError(f"parameter command_pairing must be 'stamp' or 'sequence', "
                              f"got {self.command_pairing!r}")
+        self.command_source = str(gp('command_source').value)
+        if self.command_source not in ('joint_command', 'effort_controller'):
+            raise PlantError(f"parameter command_source must be 'joint_command' or "
+                             f"'effort_controller', got {self.command_source!r}")
+        # Volatile: a restarted plant must not take a previous run's stored commands; the
+        # controller publishes only once this subscription is matched (min_command_subscribers).
         self.command_sub = self.create_subscription(JointState, self.command_topic,
-                                                    self._on_command, qos)
+                                                    self._on_command, loop_qos(
+                                                        int(gp('qos_depth').value), history=False))
+        self.delayed_seen = 0
+        self.delayed_watch = self.create_subscription(
+            JointState, '/joint_states/delayed', self._on_delayed_seen,
+            loop_qos(int(gp('qos_depth').value), history=False), raw=True)
         order = [str(j) for j in gp('effort_joint_order').value if str(j)] or self.joint_names
         if sorted(order) != sorted(self.joint_names):
             raise PlantError(f'parameter effort_joint_order {order} must list the joints '
@@ -212,7 +212,10 @@ class PlantNode(Node):
             missing.append(f'/joint_states subscribers {have_state}/{need_state}')
         if have_clock < need_clock:
             missing.append(f'/clock subscribers {have_clock}/{need_clock}')
-        if self.mode == 'lockstep' and have_cmd < 1:
+        if self.mode == 'lockstep' and self.command_source == 'effort_controller':
+            if self.effort_sub.get_publisher_count() < 1:
+                missing.append('/effort_controller/commands publishers 0/1')
+        elif self.mode == 'lockstep' and have_cmd < 1:
             missing.append(f'{self.command_topic} publishers 0/1 (controller)')
         return not missing, ', '.join(missing)
 
@@ -267,6 +270,8 @@ class PlantNode(Node):
         effort = list(msg.effort)
         if not names:
             raise CommandError('/joint_command has no joint names')
+        if len(set(names)) != len(names):
+            raise CommandError(f'/joint_command has duplicate joint names {names}')
         if len(effort) != n:
             raise CommandError(f'/joint_command effort has {len(effort)} entries, expected {n}')
         if names != self.joint_names:
@@ -279,8 +284,6 @@ class PlantNode(Node):
         if any(abs(v) > self.max_abs_command for v in effort):
             raise CommandError(f'/joint_command effort {effort} exceeds max_abs_command '
                                f'{self.max_abs_command:g} (absurd, not saturated)')
-        if len(set(names)) != len(names):
-            raise CommandError(f'/joint_command has duplicate joint names {names}')
         stamp_ns = ns_from_stamp(msg.header.stamp)
         if self.mode == 'realtime':
             now = self._t_ns()
@@ -294,7 +297,13 @@ class PlantNode(Node):
 
     def _on_effort_array(self, msg: Float64MultiArray) -> None:
         """ros2_control-style input: efforts in ``effort_joint_order``; no stamp, so in lockstep
-        it is taken as the command of the tick being waited for."""
+        (with ``command_source:=effort_controller``) it is the command of the awaited tick."""
+        if self.mode == 'lockstep' and self.command_source != 'effort_controller':
+            self.rejected += 1
+            self.get_logger().warn('rejected /effort_controller/commands: in lockstep the plant '
+                                   'takes /joint_command (set command_source:=effort_controller)',
+                                   throttle_duration_sec=1.0)
+            return
         data = list(msg.data)
         order = self.effort_joint_order
         try:
@@ -314,6 +323,11 @@ class PlantNode(Node):
         self._apply_command(self._t_ns(), effort)
 
     def _on_command(self, msg: JointState) -> None:
+        if self.mode == 'lockstep' and self.command_source != 'joint_command':
+            self.rejected += 1
+            self.get_logger().warn(f'rejected {self.command_topic}: command_source is '
+                                   f'{self.command_source}', throttle_duration_sec=1.0)
+            return
         try:
             stamp_ns, effort = self._parse_command(msg)
         except CommandError as exc:
@@ -373,13 +387,20 @@ class PlantNode(Node):
 
     # -- supervision ---------------------------------------------------------------------------
     def _silent_node(self) -> str:
-        if self.count_publishers('/joint_states/delayed') == 0:
-            return 'the relay (no publisher on /joint_states/delayed)'
-        if self.count_publishers('/joint_command') == 0:
-            return 'the controller (no publisher on /joint_command)'
-        if self.command_topic != '/joint_command' and self.count_publishers(self.command_topic) == 0:
-            return f'the command relay (no publisher on {self.command_topic})'
-        return 'the controller or the relay (both are on the graph but did not answer)'
+        # A SIGKILLed node stays on the graph for the DDS lease (> 10 s): decide from what the
+        # relay actually released instead: if the tick's delayed sample went out, the relay
+        # did its part and the controller is the silent one.
+        if self.delayed_seen <= self.tick:
+            return (f'the relay ({self.delayed_seen} samples released on /joint_states/delayed '
+                    f'for {self.tick + 1} ticks)')
+        if self.command_topic != '/joint_command':
+            return (f'the controller or the command relay (tick {self.tick} was released to the '
+                    f'controller, no command came back on {self.command_topic})')
+        return (f'the controller (tick {self.tick} was released on /joint_states/delayed, no '
+                '/joint_command came back)')
+
+    def _on_delayed_seen(self, data: bytes) -> None:
+        self.delayed_seen += 1
 
     def _check_deadline(self) -> None:
         if self.awaiting and time.monotonic() > self.deadline and not self.finished.done():
@@ -459,17 +480,22 @@ def main(args: Sequence[str] | None = None) -> int:
     node = None
     ok = False
     try:
-        node = PlantNode()
-        rclpy.spin_until_future_complete(node, node.finished)
+        try:
+            node = PlantNode()
+        except (PlantError, ParameterException, ValueError) as exc:
+            rclpy.logging.get_logger('plant').error(f'refusing to start: {exc}')
+            return 2
+        try:
+            rclpy.spin_until_future_complete(node, node.finished)
+        except (PlantError, ValueError) as exc:  # a runtime fault: report it like any failure
+            node._fail(f'runtime error: {exc}')
         ok = bool(node.finished.done() and node.finished.result())
         # Let reliable readers acknowledge the last samples before the publishers go away.
-        for pub in (node.clock_pub, node.state_pub, node.diag_pub):
-            pub.wait_for_all_acked(Duration(seconds=2.0))
+        for pub in (node.clock_pub, node.state_pub, node.diag_pub, node.truth_pub):
+            if pub is not None:
+                pub.wait_for_all_acked(Duration(seconds=2.0))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (PlantError, ParameterException, ValueError) as exc:
-        print(f'plant: {exc}', file=sys.stderr)
-        return 2
     finally:
         if node is not None:
             node.destroy_node()

@@ -54,6 +54,7 @@ def node_parameters(scenario: Scenario, bag: Path, *, mode: str = 'lockstep',
             controller[key] = value
     if scenario.controller == 'delay_based':
         controller['rate_hz'] = float(scenario.rate_hz)
+    controller['min_command_subscribers'] = 2 if record else 1
     plant: dict[str, Any] = {
         'model': scenario.model, 'mode': mode, 'rate_hz': float(scenario.rate_hz),
         'substeps': int(scenario.substeps), 'duration': float(scenario.duration),
@@ -63,15 +64,8 @@ def node_parameters(scenario: Scenario, bag: Path, *, mode: str = 'lockstep',
         'min_state_subscribers': 2 if record else 1,
         'min_clock_subscribers': 2 if record else 1,
     }
-    for key, value in scenario.model_params.items():
-        if isinstance(value, str):
-            plant[f'{scenario.model}.{key}'] = value
-        elif isinstance(value, (list, tuple)):
-            plant[f'{scenario.model}.{key}'] = [float(v) for v in value]
-        elif scenario.model == 'motor_joints':
-            plant[f'{scenario.model}.{key}'] = [float(value)] * n
-        else:
-            plant[f'{scenario.model}.{key}'] = float(value)
+    plant.update(model_parameters(scenario.model, scenario.model_params, n))
+    controller.update(model_parameters(scenario.model, scenario.law_model_params, n))
     noise = scenario.noise_model()
     if noise.kind != 'none':
         plant.update({'noise': noise.kind, 'noise_amplitude': float(noise.amplitude),
@@ -103,6 +97,21 @@ def node_parameters(scenario: Scenario, bag: Path, *, mode: str = 'lockstep',
     return params
 
 
+def model_parameters(model: str, values: dict[str, Any], n: int) -> dict[str, Any]:
+    """``<model>.<constant>`` ROS parameters for a node (plant or controller)."""
+    out: dict[str, Any] = {}
+    for key, value in values.items():
+        if isinstance(value, str):
+            out[f'{model}.{key}'] = value
+        elif isinstance(value, (list, tuple)):
+            out[f'{model}.{key}'] = [float(v) for v in value]
+        elif model == 'motor_joints':
+            out[f'{model}.{key}'] = [float(value)] * n
+        else:
+            out[f'{model}.{key}'] = float(value)
+    return out
+
+
 def relay_parameters(scenario: Scenario, mode: str = 'lockstep') -> dict[str, Any]:
     """The relay's parameters for the scenario's channel model."""
     model = scenario.channel_model()
@@ -113,7 +122,8 @@ def relay_parameters(scenario: Scenario, mode: str = 'lockstep') -> dict[str, An
     params['delay_max'] = -1.0 if delay_max is None else float(delay_max)
     data.pop('delay')
     for key, value in data.items():
-        params[key] = value if isinstance(value, (str, int)) else float(value)
+        params[key] = value if isinstance(value, str) else int(value) if key == 'seed' \
+            else float(value)
     return params
 
 

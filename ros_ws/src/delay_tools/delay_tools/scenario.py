@@ -33,6 +33,8 @@ class Scenario:
             loss_bad, order, seed).
         noise: the plant's position noise (see :class:`delay_plant.sensor.NoiseModel`: kind none,
             chirp or white; amplitude rad; f0, f1 Hz; windows [[start, end], ...] s; seed).
+        controller_model_params: the constants of the model the law is built on, when they differ
+            from the plant's (model error); None = the plant's ``model_params``.
         command_delay: constant delay of a second relay on the command path (input delay), s;
             0 = no command relay.
     """
@@ -51,6 +53,7 @@ class Scenario:
     channel: dict[str, Any] = field(default_factory=dict)
     command_delay: float = 0.0
     noise: dict[str, Any] = field(default_factory=dict)
+    controller_model_params: dict[str, Any] | None = None
 
     def __post_init__(self) -> None:
         if not self.duration > 0:
@@ -89,6 +92,13 @@ class Scenario:
             raise ScenarioError(f'noise: {exc}') from None
         except ModelError as exc:
             raise ScenarioError(f'noise: {exc}') from None
+
+    @property
+    def law_model_params(self) -> dict[str, Any]:
+        """The model constants the controller's law uses."""
+        if self.controller_model_params is None:
+            return dict(self.model_params)
+        return {**self.model_params, **self.controller_model_params}
 
     @property
     def ticks(self) -> int:

@@ -67,7 +67,9 @@ def simulate(scenario: Scenario) -> SimulationResult:
     params = dict(scenario.controller_params)
     if scenario.controller == 'delay_based':
         params['rate_hz'] = scenario.rate_hz
-    law = make_law(scenario.controller, model, params)
+    law_model = model if scenario.controller_model_params is None else \
+        make_model(scenario.model, scenario.law_model_params)
+    law = make_law(scenario.controller, law_model, params)
     noise = NoiseSource(scenario.noise_model(), len(model.joint_names))
     channel_model = scenario.channel_model()
     channel = Channel(channel_model)

@@ -1,0 +1,322 @@
+"""Exact delay margin of e' = A e + A1 e(t - d) (one constant delay), e.g. A1 = B K.
+
+Characteristic equation: det(s I - A - A1 exp(-s d)) = 0 (retarded, so finitely many roots in
+any right half-plane).  The delay margin is the largest d_bar such that every root has Re s < 0
+for all 0 <= d < d_bar: 0 if A + A1 is not Hurwitz, inf if no root ever reaches the imaginary
+axis (delay-independent stability).
+
+Two independent methods:
+
+* ``'kronecker'`` (default, algebraic; Chen, Gu & Nett 1995 style).  s = j w is a root at delay
+  d iff j w is an eigenvalue of A + z A1 with z = exp(-j w d) on the unit circle.  Since A and A1
+  are real, -j w is then an eigenvalue of A + z^-1 A1, so the Kronecker sum
+  (A + z A1) (+) (A + z^-1 A1) is singular; times z this is the quadratic eigenproblem
+  (z^2 A1 (x) I + z (A (x) I + I (x) A) + I (x) A1) v = 0 of size k^2, solved by companion
+  linearisation.  For each unit-modulus z, the purely imaginary eigenvalues j w of A + z A1 give
+  the crossing delays d = ((-arg z) mod 2 pi) / w (+ 2 pi n / w); the margin is the smallest one,
+  refined by a secant iteration on Re s(d) of the Newton-tracked root.
+* ``'spectral'``: Chebyshev collocation of the infinitesimal generator (Breda, Maset &
+  Vermiglio) gives the rightmost roots at any d, refined by Newton's method on
+  det T(s) (s <- s - 1 / tr(T(s)^-1 T'(s))); the margin is the first zero of the rightmost real
+  part, bracketed on a geometric grid of d and found by Brent's method.
+
+For the computed-torque loop per joint, e'' = -kd e'(t-d) - kp e(t-d), the margin has a closed
+form (:func:`computed_torque_margin`): w^2 = (kd^2 + sqrt(kd^4 + 4 kp^2)) / 2 and
+d = atan2(kd w, kp) / w.  For critically damped gains kp = wn^2, kd = 2 wn:
+(w / wn)^2 = 2 + sqrt(5), w = 2.05817 wn, phase atan(2 w / wn) = 1.33248 rad, d = 0.647409 / wn.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Literal
+
+import numpy as np
+import scipy.linalg
+from numpy.typing import ArrayLike, NDArray
+from scipy.optimize import brentq
+
+FloatArray = NDArray[np.float64]
+ComplexArray = NDArray[np.complex128]
+
+Method = Literal['kronecker', 'spectral']
+
+
+def _pair(A: ArrayLike, A1: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    A0 = np.asarray(A, dtype=np.float64)
+    A1m = np.asarray(A1, dtype=np.float64)
+    if A0.ndim != 2 or A0.shape[0] != A0.shape[1] or A0.shape[0] == 0:
+        raise ValueError(f'A must be a non-empty square matrix, got shape {A0.shape}')
+    if A1m.shape != A0.shape:
+        raise ValueError(f'BK must have the shape of A {A0.shape}, got {A1m.shape}')
+    if not (np.all(np.isfinite(A0)) and np.all(np.isfinite(A1m))):
+        raise ValueError('A and BK must be finite')
+    return A0, A1m
+
+
+def _check_d(d: float) -> float:
+    d = float(d)
+    if not (math.isfinite(d) and d >= 0.0):
+        raise ValueError(f'delay d must be a finite number >= 0 s, got {d}')
+    return d
+
+
+def _cheb(n: int) -> tuple[FloatArray, FloatArray]:
+    """Chebyshev points x_j = cos(pi j / n) (x_0 = 1) and differentiation matrix (Trefethen)."""
+    x = np.cos(np.pi * np.arange(n + 1) / n)
+    c = np.ones(n + 1)
+    c[0] = c[-1] = 2.0
+    c *= (-1.0) ** np.arange(n + 1)
+    dx = x[:, None] - x[None, :]
+    Dm = np.outer(c, 1.0 / c) / (dx + np.eye(n + 1))
+    Dm -= np.diag(Dm.sum(axis=1))
+    return x, Dm
+
+
+def _char(A0: FloatArray, A1: FloatArray, d: float, s: complex) -> tuple[ComplexArray, ComplexArray]:
+    k = A0.shape[0]
+    ez = np.exp(-s * d)
+    T = s * np.eye(k) - A0 - A1 * ez
+    dT = np.eye(k) + d * A1 * ez
+    return T, dT
+
+
+def newton_root(A: ArrayLike, BK: ArrayLike, d: float, s0: complex, *, tol: float = 1e-13,
+                max_iter: int = 50) -> tuple[complex, bool]:
+    """Refine a characteristic root near s0 by Newton's method on det T(s).
+
+    Returns:
+        (root, converged).  Uses s <- s - 1 / tr(T(s)^-1 T'(s)), T(s) = sI - A - BK exp(-s d).
+    """
+    A0, A1 = _pair(A, BK)
+    d = _check_d(d)
+    s = complex(s0)
+    for _ in range(max_iter):
+        T, dT = _char(A0, A1, d, s)
+        try:
+            tr = complex(np.trace(np.linalg.solve(T, dT)))
+        except np.linalg.LinAlgError:
+            return s, True  # T singular: s is a root to working precision
+        if tr == 0:
+            return s, False
+        step = 1.0 / tr
+        s -= step
+        if abs(step) <= tol * max(1.0, abs(s)):
+            return s, True
+    return s, False
+
+
+def characteristic_roots(A: ArrayLike, BK: ArrayLike, d: float, *, n: int = 32,
+                         count: int = 8, refine: bool = True) -> ComplexArray:
+    """Rightmost characteristic roots at delay d (Chebyshev collocation + Newton), sorted by Re.
+
+    Args:
+        A, BK: k x k matrices.
+        d: delay, s (>= 0; d = 0 gives the eigenvalues of A + BK).
+        n: Chebyshev degree (matrix size k (n + 1)).
+        count: number of rightmost approximations kept (and refined).
+        refine: Newton-refine each kept approximation on the exact characteristic equation.
+
+    Returns:
+        Complex array, rightmost first (duplicates from refinement merged).
+    """
+    A0, A1 = _pair(A, BK)
+    d = _check_d(d)
+    k = A0.shape[0]
+    if d == 0.0:
+        return np.array(sorted(np.linalg.eigvals(A0 + A1), key=lambda z: -z.real))
+    if n < 2:
+        raise ValueError(f'n must be >= 2, got {n}')
+    _, Dn = _cheb(n)
+    # theta_j = d (x_j - 1) / 2 in [-d, 0]; d/dtheta = (2/d) d/dx.
+    G = np.kron((2.0 / d) * Dn, np.eye(k))
+    G[:k, :] = 0.0
+    G[:k, :k] = A0
+    G[:k, n * k:] = A1
+    approx = np.linalg.eigvals(G)
+    approx = approx[np.argsort(-approx.real)][:max(count, 1)]
+    if not refine:
+        return approx
+    roots: list[complex] = []
+    for s0 in approx:
+        s, ok = newton_root(A0, A1, d, complex(s0))
+        if not ok or abs(s - s0) > 0.1 * max(1.0, abs(s0)):
+            s = complex(s0)  # keep the collocation value if Newton wandered off
+        if all(abs(s - r) > 1e-8 * max(1.0, abs(s)) for r in roots):
+            roots.append(s)
+    return np.array(sorted(roots, key=lambda z: -z.real))
+
+
+def rightmost_root(A: ArrayLike, BK: ArrayLike, d: float, *, n: int = 32) -> complex:
+    """The characteristic root with the largest real part at delay d (s >= 0).
+
+    Decoupled subsystems (:func:`decoupled_blocks`) are treated one by one.
+    """
+    A0, A1 = _pair(A, BK)
+    best: complex | None = None
+    for idx in decoupled_blocks(A0, A1):
+        sub = np.ix_(idx, idx)
+        s = complex(characteristic_roots(A0[sub], A1[sub], d, n=n, count=6)[0])
+        if best is None or s.real > best.real:
+            best = s
+    assert best is not None
+    return best
+
+
+def decoupled_blocks(A: ArrayLike, BK: ArrayLike) -> list[NDArray[np.int64]]:
+    """Index sets of the independent subsystems (connected components of the pattern of A, BK).
+
+    After a permutation the system is block diagonal with these blocks, so its characteristic
+    function is the product of theirs: margins are the minimum and rightmost roots the maximum
+    over blocks.  Only exact zeros count as decoupling.
+    """
+    from scipy.sparse.csgraph import connected_components
+
+    A0, A1 = _pair(A, BK)
+    pattern = (A0 != 0) | (A1 != 0)
+    pattern = pattern | pattern.T
+    n_comp, labels = connected_components(pattern.astype(np.int8), directed=False)
+    return [np.flatnonzero(labels == c) for c in range(n_comp)]
+
+
+def _hurwitz(A0: FloatArray, A1: FloatArray) -> bool:
+    return bool(np.linalg.eigvals(A0 + A1).real.max() < 0.0)
+
+
+def crossings(A: ArrayLike, BK: ArrayLike, *, unit_tol: float = 1e-6,
+              imag_tol: float = 1e-6) -> list[tuple[float, float]]:
+    """Imaginary-axis crossings (w, d) with w > 0 and the smallest d > 0 for each (Kronecker QEP).
+
+    Returns:
+        List of (w rad/s, d s), sorted by d.  Each w also crosses at d + 2 pi n / w.
+    """
+    A0, A1 = _pair(A, BK)
+    k = A0.shape[0]
+    Ik = np.eye(k)
+    Q2 = np.kron(A1, Ik)
+    Q1 = np.kron(A0, Ik) + np.kron(Ik, A0)
+    Q0 = np.kron(Ik, A1)
+    kk = k * k
+    L = np.block([[np.zeros((kk, kk)), np.eye(kk)], [-Q0, -Q1]])
+    R = np.block([[np.eye(kk), np.zeros((kk, kk))], [np.zeros((kk, kk)), Q2]])
+    alpha, beta = scipy.linalg.eig(L, R, right=False, homogeneous_eigvals=True)
+    finite = np.abs(beta) > 1e-12 * np.abs(alpha).max(initial=1.0)
+    z_all = alpha[finite] / beta[finite]
+    z_unit = z_all[np.abs(np.abs(z_all) - 1.0) < unit_tol]
+    out: list[tuple[float, float]] = []
+    for z in z_unit:
+        z = z / abs(z)
+        lam = np.linalg.eigvals(A0 + z * A1)
+        scale = 1.0 + np.abs(lam)
+        for lm in lam[(np.abs(lam.real) < imag_tol * scale) & (lam.imag > 0)]:
+            w = float(lm.imag)
+            theta = (-np.angle(z)) % (2.0 * np.pi)
+            d = theta / w
+            if d <= 0.0:
+                d = 2.0 * np.pi / w
+            if all(abs(w - w2) > 1e-7 * w or abs(d - d2) > 1e-7 * d for w2, d2 in out):
+                out.append((w, float(d)))
+    return sorted(out, key=lambda wd: wd[1])
+
+
+def _refine_crossing(A0: FloatArray, A1: FloatArray, w: float, d: float) -> float:
+    """Secant iteration on Re s(d) for the root tracked from s = j w at delay d."""
+    def re_root(dd: float, s0: complex) -> tuple[float, complex]:
+        s, _ = newton_root(A0, A1, dd, s0)
+        return s.real, s
+
+    s_guess = 1j * w
+    f0, s0 = re_root(d, s_guess)
+    if abs(s0 - s_guess) > 1e-3 * max(1.0, w):
+        return d  # Newton jumped to another root: keep the algebraic value
+    h = 1e-6 * d
+    f1, s1 = re_root(d + h, s0)
+    d0, d1 = d, d + h
+    for _ in range(20):
+        if f1 == f0:
+            break
+        d2 = d1 - f1 * (d1 - d0) / (f1 - f0)
+        if not math.isfinite(d2) or abs(d2 - d) > 1e-3 * d:
+            return d
+        d0, f0 = d1, f1
+        d1 = d2
+        f1, s1 = re_root(d1, s1)
+        if abs(d1 - d0) <= 1e-15 * d1:
+            break
+    return d1
+
+
+def exact_delay_margin(A: ArrayLike, BK: ArrayLike, *, method: Method = 'kronecker',
+                       n: int = 32, d_search: float | None = None) -> float:
+    """Delay margin (s) of e' = A e + BK e(t - d): 0 if A + BK is not Hurwitz, inf if none.
+
+    Args:
+        A, BK: k x k matrices (BK is the delayed feedback, e.g. B @ K).
+        method: ``'kronecker'`` (algebraic crossings, default) or ``'spectral'`` (rightmost root
+            of the Chebyshev-collocated generator versus d, Brent's method).
+        n: Chebyshev degree for ``'spectral'``.
+        d_search: ``'spectral'`` only: largest d scanned (default 50 / rho(A + BK), at least
+            10 / ||BK||), scanned on 60 geometric points from d_search / 1000; beyond it the
+            margin is reported as inf.
+
+    Decoupled subsystems (:func:`decoupled_blocks`) are handled one by one (exact).
+    """
+    A0, A1 = _pair(A, BK)
+    if method not in ('kronecker', 'spectral'):
+        raise ValueError(f"method must be 'kronecker' or 'spectral', got {method!r}")
+    if not _hurwitz(A0, A1):
+        return 0.0
+    blocks = decoupled_blocks(A0, A1)
+    if len(blocks) > 1:
+        return min(exact_delay_margin(A0[np.ix_(b, b)], A1[np.ix_(b, b)], method=method, n=n,
+                                      d_search=d_search) for b in blocks)
+    if method == 'kronecker':
+        cr = crossings(A0, A1)
+        if not cr:
+            return math.inf
+        return min(_refine_crossing(A0, A1, w, d) for w, d in cr[:3])
+    if method == 'spectral':
+        rho = float(np.abs(np.linalg.eigvals(A0 + A1)).max())
+        nbk = float(np.linalg.norm(A1, 2))
+        if d_search is None:
+            d_search = max(50.0 / max(rho, 1e-12), 10.0 / max(nbk, 1e-12))
+        grid = np.geomspace(1e-3 * d_search, d_search, 60)
+
+        def f(dd: float) -> float:
+            return float(characteristic_roots(A0, A1, dd, n=n, count=4)[0].real)
+
+        prev = 1e-3 * float(grid[0])   # below the grid: A + BK Hurwitz makes this stable
+        for dd in grid:
+            if f(float(dd)) >= 0.0:
+                return float(brentq(f, prev, float(dd), xtol=1e-14, rtol=1e-13))
+            prev = float(dd)
+        return math.inf
+    raise ValueError(f"method must be 'kronecker' or 'spectral', got {method!r}")
+
+
+def computed_torque_margin(kp: float, kd: float) -> float:
+    """Closed-form delay margin (s) of e'' = -kd e'(t-d) - kp e(t-d) (kp, kd > 0)."""
+    kp, kd = float(kp), float(kd)
+    if not (kp > 0 and kd > 0 and math.isfinite(kp) and math.isfinite(kd)):
+        raise ValueError(f'kp and kd must be finite and > 0, got {kp}, {kd}')
+    w = math.sqrt((kd * kd + math.sqrt(kd ** 4 + 4.0 * kp * kp)) / 2.0)
+    return math.atan2(kd * w, kp) / w
+
+
+def computed_torque_matrices(kp: ArrayLike, kd: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    """(A, BK) of the per-joint computed-torque error loop, state e = [q~; q~'] (k = 2n).
+
+    e'' = -Kd e'(t-d) - Kp e(t-d) with Kp = diag(kp), Kd = diag(kd): A = [[0, I], [0, 0]],
+    BK = [[0, 0], [-Kp, -Kd]].
+    """
+    kp_arr = np.atleast_1d(np.asarray(kp, dtype=np.float64))
+    kd_arr = np.atleast_1d(np.asarray(kd, dtype=np.float64))
+    if kp_arr.ndim != 1 or kp_arr.shape != kd_arr.shape:
+        raise ValueError(f'kp and kd must be vectors of one length, got {kp_arr.shape}, {kd_arr.shape}')
+    nj = kp_arr.size
+    A = np.zeros((2 * nj, 2 * nj))
+    A[:nj, nj:] = np.eye(nj)
+    BK = np.zeros((2 * nj, 2 * nj))
+    BK[nj:, :nj] = -np.diag(kp_arr)
+    BK[nj:, nj:] = -np.diag(kd_arr)
+    return A, BK
