@@ -8,18 +8,19 @@ VENV="$ROOT/.venv"
 STAMP="$VENV/.delay_loop_installed"
 
 pick_python() {
-    for candidate in "${PYTHON:-}" python3.11 python3.12 python3.13 python3.10 python3; do
+    for candidate in "${PYTHON:-}" python3.11 python3.12 python3.13 python3; do
         [ -n "$candidate" ] || continue
         if command -v "$candidate" >/dev/null 2>&1 && "$candidate" - <<'PY' 2>/dev/null
 import sys
-sys.exit(0 if (3, 10) <= sys.version_info[:2] <= (3, 13) else 1)
+sys.exit(0 if (3, 11) <= sys.version_info[:2] <= (3, 13) else 1)
 PY
         then
             command -v "$candidate"
             return 0
         fi
     done
-    echo "setup: need Python 3.10-3.13 (the ROS 2 Jazzy wheels are cp310-cp313)" >&2
+    echo "setup: need Python 3.11-3.13 (ROS 2 Jazzy wheels: cp310-cp313; the pinned numpy," \
+         "scipy and cvxpy: >= 3.11)" >&2
     return 1
 }
 
@@ -28,9 +29,14 @@ want="$(cat "$ROOT/requirements.txt" "$ROOT/constraints.txt" \
         "$ROOT"/ros_ws/src/*/setup.py "$ROOT"/ros_ws/src/*/package.xml | sha256sum | cut -d' ' -f1)"
 
 # The ROS wheels' bootstrapper re-executes Python with its own LD_LIBRARY_PATH; a guard variable
-# inherited from another environment would skip that, so clear both before using our venv.
-unset _ROS_WHEELS_BOOTSTRAP_COMPLETE || true
+# or a library path inherited from another environment (e.g. /opt/ros) would skip or shadow
+# that, so clear both before using our venv.
+unset _ROS_WHEELS_BOOTSTRAP_COMPLETE LD_LIBRARY_PATH || true
 
+# One set-up at a time per checkout (two first runs at once would both pip into .venv).
+mkdir -p "$VENV"
+exec {SETUP_LOCK}>"$VENV.lock"
+flock "$SETUP_LOCK"
 if [ ! -x "$VENV/bin/python" ]; then
     py="$(pick_python)"
     echo "setup: creating $VENV with $py" >&2
@@ -46,10 +52,12 @@ if [ ! -f "$STAMP" ] || [ "$(cat "$STAMP")" != "$want" ]; then
         -e "$ROOT/ros_ws/src/delay_tools"
     echo "$want" > "$STAMP"
 fi
+flock -u "$SETUP_LOCK"
 
-# Nothing this project runs may leave the machine; concurrent runs get their own domain.
+# Nothing this project runs may leave the machine. Concurrent runs get their own domain: unless
+# ROS_DOMAIN_ID is set, the launcher (run.sh) reserves a free id and the test session (test.sh)
+# a free block of 16, with flock'ed files under $TMPDIR/delay_loop_domains.
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
-export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( 20 + $$ % 200 ))}"
 export PYTHONUNBUFFERED=1
 PY="$VENV/bin/python"
 export PY

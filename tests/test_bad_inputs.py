@@ -206,6 +206,22 @@ def test_relay_drops_garbage_and_out_of_order_stamps(ros_context) -> None:
 
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope='module')
+def gains_files(tmp_path_factory) -> tuple[Path, Path]:
+    """A valid delay_based gains file (written by the LMI tool) and a broken one."""
+    folder = tmp_path_factory.mktemp('gains')
+    good = folder / 'delay_based.yaml'
+    result = subprocess.run([sys.executable, '-m', 'delay_tools', 'gomez', 'solve', '--joint',
+                             'all', '--gains-out', str(good)], capture_output=True, text=True,
+                            timeout=120, check=False)
+    assert result.returncode == 0, result.stderr
+    broken = folder / 'broken.yaml'
+    broken.write_text('law: [unclosed\n')
+    return good, broken
+
+
 START_REFUSALS = [
     ('relay parameter', 'negative delay (delay:=-0.1)',
      ['delay_tools.relay_node', '--ros-args', '-p', 'delay:=-0.1'], 'delay'),
@@ -230,12 +246,24 @@ START_REFUSALS = [
     ('controller parameter', 'gain vector of the wrong length',
      ['delay_controller.controller_node', '--ros-args', '-p', 'kp:=[1.0,2.0,3.0]'], 'kp'),
     ('recorder parameter', 'no output directory', ['delay_tools.recorder_node'], 'output'),
+    ('controller gains file', 'missing gains file',
+     ['delay_controller.controller_node', '--ros-args', '-p', 'gains_file:=/nonexistent.yaml'],
+     'nonexistent.yaml'),
+    ('controller gains file', 'gains of another law (delay_based for computed_torque)',
+     ['delay_controller.controller_node', '--ros-args', '-p', 'gains_file:=GAINS'], 'law'),
+    ('controller gains file', 'gains of another model (motor_joints for arm2dof)',
+     ['delay_controller.controller_node', '--ros-args', '-p', 'controller:=delay_based',
+      '-p', 'gains_file:=GAINS'], 'model'),
+    ('controller gains file', 'malformed YAML',
+     ['delay_controller.controller_node', '--ros-args', '-p', 'gains_file:=BROKEN'], 'YAML'),
 ]
 
 
 @pytest.mark.parametrize('target,what,argv,needle', START_REFUSALS,
                          ids=[r[1] for r in START_REFUSALS])
-def test_bad_parameters_refuse_to_start(target, what, argv, needle) -> None:
+def test_bad_parameters_refuse_to_start(target, what, argv, needle, gains_files) -> None:
+    argv = [a.replace('GAINS', str(gains_files[0])).replace('BROKEN', str(gains_files[1]))
+            for a in argv]
     result = subprocess.run([sys.executable, '-m', *argv], capture_output=True, text=True,
                             timeout=60, env=dict(os.environ), check=False)
     assert result.returncode != 0

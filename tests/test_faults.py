@@ -33,6 +33,7 @@ def test_controller_killed_mid_run_stops_the_plant_and_keeps_the_bag(tmp_path: P
     bag = tmp_path / 'killed_controller'
     params = node_parameters(scenario, bag)
     params['plant']['command_timeout'] = 2.0
+    params['controller']['min_command_subscribers'] = 2
     params_file = write_params_file(params, tmp_path / 'params.yaml')
     env = child_environment()
     env['ROS_DOMAIN_ID'] = str(int(os.environ.get('ROS_DOMAIN_ID', '100')) + 3)
@@ -79,38 +80,37 @@ def test_controller_killed_mid_run_stops_the_plant_and_keeps_the_bag(tmp_path: P
     assert published - 1 <= counts['/reference'] <= published  # killed between the two publishes?
 
 
-def test_two_runs_at_once_never_see_each_other(tmp_path: Path, ros_context) -> None:
-    import rclpy
-    base = int(os.environ.get('ROS_DOMAIN_ID', '100'))
+def test_two_runs_at_once_pick_distinct_domains_and_never_see_each_other(tmp_path: Path) -> None:
+    """Two launchers started without ROS_DOMAIN_ID reserve different domains (flock) and run
+    localhost-only; each bag has exactly its own ticks (cross-talk would double the counts or
+    break the lockstep)."""
     runs = []
     for k in (1, 2):
-        env = dict(os.environ)
-        env['ROS_DOMAIN_ID'] = str(base + 10 + k)
+        env = {key: value for key, value in os.environ.items() if key != 'ROS_DOMAIN_ID'}
+        env.pop('ROS_AUTOMATIC_DISCOVERY_RANGE', None)  # the default must be localhost anyway
         bag = tmp_path / f'run{k}'
-        runs.append((bag, subprocess.Popen(
+        log = open(tmp_path / f'run{k}.log', 'w')
+        runs.append((bag, log, subprocess.Popen(
             [sys.executable, '-m', 'delay_tools', 'run', '--duration', '3', '--delay',
-             str(0.05 * k), '--out', str(bag), '--json'], env=env, stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE, text=True)))
-    # A node on this test's own domain sees neither run.
-    watcher = rclpy.create_node('isolation_watcher', context=ros_context)
-    seen = 0
-    try:
-        while any(p.poll() is None for _, p in runs):
-            seen = max(seen, watcher.count_publishers('/joint_states'),
-                       watcher.count_subscribers('/joint_states'))
-            time.sleep(0.2)
-    finally:
-        watcher.destroy_node()
-    assert seen == 0
-    for k, (bag, proc) in enumerate(runs, start=1):
-        out, err = proc.communicate(timeout=60)
-        assert proc.returncode == 0, err[-2000:]
+             str(0.05 * k), '--out', str(bag), '--json', '--no-analysis'], env=env,
+            stdout=subprocess.PIPE, stderr=log, text=True)))
+    domains = []
+    for k, (bag, log, proc) in enumerate(runs, start=1):
+        out, _ = proc.communicate(timeout=300)
+        log.close()
+        assert proc.returncode == 0, (tmp_path / f'run{k}.log').read_text()[-2000:]
         summary = json.loads(out)
         for topic in ('/clock', '/joint_states', '/joint_states/delayed', '/joint_command',
                       '/reference'):
-            assert summary['counts'][topic] == 3001, (k, topic)  # no cross-talk
+            assert summary['counts'][topic] == 3001, (k, topic)
         from delay_tools.signals import load_signals
-        series = load_signals(bag).series
+        signals = load_signals(bag)
+        manifest = signals.manifest()
+        domains.append(int(manifest['ros_domain_id']))
+        assert manifest['ros_automatic_discovery_range'] == 'LOCALHOST'
+        series = signals.series
         lag = series['/joint_states'].stamp_ns - series['/joint_states/delayed'].stamp_ns
         assert lag[-1] == int(0.05 * k * 1e9)
         assert np.all(np.diff(series['/joint_states'].stamp_ns) == 1_000_000)
+    assert domains[0] != domains[1]
+    assert str(os.environ['ROS_DOMAIN_ID']) not in map(str, domains)  # not the test session's

@@ -1,4 +1,4 @@
-"""Gains files (delay_tools.gains): round trip, deterministic sha256, every refusal names its field."""
+"""Gains files (delay_controller.gains): round trip, stable sha256, every refusal names its field."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import pytest
 import yaml
 
 from delay_tools.errors import GainsFileError
-from delay_tools.gains import FORMAT_VERSION, read_gains, write_gains
+from delay_controller.gains import FORMAT_VERSION, read_gains, write_gains
 
 JOINTS = ('joint1', 'joint2')
 
@@ -178,7 +178,8 @@ def test_read_delay_tolerance_and_measurement_delay(tmp_path: Path, gains_path: 
     path = tmp_path / 'md.yaml'
     write_gains(path, **contents(measurement_delay=0.05))
     assert read_gains(path, measurement_delay=0.05).measurement_delay == 0.05
-    with pytest.raises(GainsFileError, match=r'measurement_delay: file has 0\.05 s, expected 0\.1 s'):
+    with pytest.raises(GainsFileError,
+                       match=r'measurement_delay: file has 0\.05 s, expected 0\.1 s'):
         read_gains(path, measurement_delay=0.1)
 
 
@@ -217,21 +218,28 @@ def _set(*keys: str, value: Any) -> Callable[[dict[str, Any]], None]:
     (_set('joint_names', value='joint1'), r'joint_names: must be a non-empty list'),
     (_set('delay', value='0.1'), r'delay: must be a number'),
     (_set('delay', value=float('inf')), r'delay: must be finite'),
-    (_set('matrices', 'k1', 'data', value=[3.0]), r'matrices\.k1\.data: has 1 values, shape \[2\] needs 2'),
-    (_set('matrices', 'k1', 'shape', value=[2, 2]), r'matrices\.k1\.data: has 2 values, shape \[2, 2\] needs 4'),
+    (_set('matrices', 'k1', 'data', value=[3.0]),
+     r'matrices\.k1\.data: has 1 values, shape \[2\] needs 2'),
+    (_set('matrices', 'k1', 'shape', value=[2, 2]),
+     r'matrices\.k1\.data: has 2 values, shape \[2, 2\] needs 4'),
     (_set('matrices', 'k1', 'shape', value=[-2]), r'matrices\.k1\.shape'),
     (_set('matrices', 'k1', 'shape', value='2'), r'matrices\.k1\.shape'),
-    (_set('matrices', 'k1', 'data', value=[3.0, float('nan')]), r'matrices\.k1\.data\[1\]: must be finite'),
-    (_set('matrices', 'k1', 'data', value=[3.0, 'x']), r'matrices\.k1\.data\[1\]: must be a number'),
-    (_set('matrices', 'k1', value={'data': [1.0, 2.0]}), r'matrices\.k1: must have exactly the keys'),
+    (_set('matrices', 'k1', 'data', value=[3.0, float('nan')]),
+     r'matrices\.k1\.data\[1\]: must be finite'),
+    (_set('matrices', 'k1', 'data', value=[3.0, 'x']),
+     r'matrices\.k1\.data\[1\]: must be a number'),
+    (_set('matrices', 'k1', value={'data': [1.0, 2.0]}),
+     r'matrices\.k1: must have exactly the keys'),
     (_set('matrices', value=[1, 2]), r'matrices: must be a mapping'),
     (_set('scalars', 'h', value=float('-inf')), r'scalars\.h: must be finite'),
     (_set('solver', 'seconds', value=-1.0), r'solver\.seconds: must be >= 0'),
     (_set('solver', 'status', value=''), r'solver\.status'),
     (_set('certificate', 'ok', value=False), r'certificate\.ok: is false'),
     (_set('certificate', 'ok', value='yes'), r'certificate\.ok: must be true or false'),
-    (_set('certificate', 'lmi9_joint1', value=0.5), r'certificate\.ok: is true but.*lmi9_joint1'),
-    (_set('certificate', 'lmi9_joint1', value=float('nan')), r'certificate\.lmi9_joint1: must be finite'),
+    (_set('certificate', 'lmi9_joint1', value=0.5),
+     r'certificate\.ok: is true but.*lmi9_joint1'),
+    (_set('certificate', 'lmi9_joint1', value=float('nan')),
+     r'certificate\.lmi9_joint1: must be finite'),
 ])
 def test_read_refuses_malformed(tmp_path: Path, gains_path: Path,
                                 mutate: Callable[[dict[str, Any]], None], pattern: str) -> None:

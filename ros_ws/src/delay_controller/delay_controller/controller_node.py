@@ -31,8 +31,8 @@ from delay_plant.ros_common import diagnostic_array, loop_qos, ns_from_stamp, \
     set_ros_environment_defaults, \
     stamp_from_ns, steady_clock
 
-from .errors import ControllerError, LawError
-from .factory import LAW_FACTORIES, law_defaults, make_law
+from .errors import ControllerError, GainsError, LawError
+from .factory import LAW_FACTORIES, law_defaults, make_law, params_with_gains
 from .laws import Command, Measurement
 
 
@@ -107,6 +107,12 @@ class ControllerNode(Node):
                 description=description + ' (unset: the law\'s default)', **ro))
         self.declare_parameter('qos_depth', 1000, ParameterDescriptor(
             description='history depth of the loop topics', **ro))
+        self.declare_parameter('gains_file', '', ParameterDescriptor(
+            description='gains file (YAML, from the LMI tools) the law takes its gains from; '
+                        'refused if its law, model or joints do not match', **ro))
+        self.declare_parameter('expected_delay', -1.0, ParameterDescriptor(
+            description='the measurement delay of this run, s (checked against the gains '
+                        "file's measurement_delay; < 0: not checked)", **ro))
         self.declare_parameter('min_command_subscribers', 1, ParameterDescriptor(
             description='matched /joint_command readers required before the first answer '
                         '(plant or command relay, + recorder)', **ro))
@@ -131,6 +137,14 @@ class ControllerNode(Node):
                     raise ControllerError(f'parameter {name} does not apply to controller '
                                           f'{law_name!r} (it takes {sorted(accepted)})')
                 law_params[name] = list(value) if kind == 'list' else value
+        gains_path = str(gp('gains_file').value)
+        self.gains = None
+        if gains_path:
+            expected = float(gp('expected_delay').value)
+            law_params, self.gains = params_with_gains(
+                gains_path, law_name, model_name, model.joint_names, law_params,
+                expected_delay=expected if expected >= 0 else None)
+            self.get_logger().info(f'gains from {gains_path} (sha256 {self.gains.sha256[:12]})')
         if 'rate_hz' in accepted and 'rate_hz' not in law_params:
             raise ControllerError(f'controller {law_name!r} needs rate_hz (the sample period '
                                   'its intentional delay h is a multiple of)')
@@ -254,7 +268,7 @@ def main(args: Sequence[str] | None = None) -> int:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (ControllerError, ParameterException, ValueError) as exc:
+    except (ControllerError, GainsError, ParameterException, ValueError) as exc:
         print(f'controller: {exc}', file=sys.stderr)
         return 2
     finally:

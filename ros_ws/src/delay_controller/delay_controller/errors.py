@@ -13,3 +13,7 @@ class LawError(ControllerError, ValueError):
 
 class GainsError(ControllerError, ValueError):
     """A gains file or gain matrix does not fit the controller's scenario."""
+
+
+class GainsFileError(GainsError):
+    """A gains file is missing, malformed, or does not fit the scenario (names the field)."""

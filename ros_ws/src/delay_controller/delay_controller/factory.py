@@ -127,3 +127,35 @@ def make_law(name: str, model: PlantModel, params: Mapping[str, Any] | None = No
     except KeyError:
         raise LawError(f'unknown controller {name!r}; known: {sorted(LAW_FACTORIES)}') from None
     return factory(model, dict(params or {}))
+
+
+def params_with_gains(path: str, law: str, model: str, joint_names: Any,
+                      explicit: Mapping[str, Any], *, expected_delay: float | None = None
+                      ) -> tuple[dict[str, Any], Any]:
+    """``explicit`` law parameters completed from a gains file (its matrices become per-joint
+    vectors, its scalars numbers, for the names law ``law`` takes).
+
+    Raises:
+        GainsFileError: the file does not fit (law, model, joints, measurement delay).
+        LawError: a parameter is both set and in the file, or the file holds none of the law's.
+    """
+    from .errors import GainsFileError
+    from .gains import read_gains
+    gains = read_gains(path, law=law, model=model, joint_names=list(joint_names))
+    if expected_delay is not None and gains.measurement_delay is not None and \
+            abs(gains.measurement_delay - expected_delay) > 1e-9:
+        raise GainsFileError(f'{path}: measurement_delay: file has {gains.measurement_delay}, '
+                             f'this run has {expected_delay}')
+    accepted = law_defaults(law)
+    merged = dict(explicit)
+    taken = []
+    for name, value in list(gains.matrices.items()) + list(gains.scalars.items()):
+        if name in accepted:
+            if name in explicit:
+                raise LawError(f'{name} is set and also in gains file {path}: set one of them')
+            merged[name] = np.asarray(value).tolist()
+            taken.append(name)
+    if not taken:
+        raise LawError(f'gains file {path} holds no parameter of {law!r} '
+                       f'(it takes {sorted(accepted)})')
+    return merged, gains

@@ -56,3 +56,42 @@ def diagnostic_array(name: str, message: str, values: dict[str, object], *, leve
     diag = DiagnosticArray(status=[status])
     diag.header.stamp = stamp_from_ns(stamp_ns)
     return diag
+
+
+_DOMAIN_LOCKS: list[int] = []  # file descriptors held for the life of the process
+
+
+def reserve_domain_ids(count: int = 1, *, first: int = 20, last: int = 232) -> int:
+    """Reserve ``count`` consecutive ROS domain ids no other process of this project on this
+    machine holds, and return the first.
+
+    Each id is an flock'ed file under ``$TMPDIR/delay_loop_domains``; the locks live as long as
+    this process (children inherit ``ROS_DOMAIN_ID``, not the locks: the reserving process must
+    outlive them, as the launcher and the test session do).
+
+    Raises:
+        RuntimeError: every id in [first, last] is taken.
+    """
+    import fcntl
+    import tempfile
+    from pathlib import Path
+    lock_dir = Path(tempfile.gettempdir()) / 'delay_loop_domains'
+    lock_dir.mkdir(parents=True, exist_ok=True)
+    for base in range(first, last - count + 2):
+        if count > 1 and base % count:
+            continue  # blocks are aligned, so two blocks never overlap partially
+        held: list[int] = []
+        for domain in range(base, base + count):
+            fd = os.open(lock_dir / f'{domain}.lock', os.O_CREAT | os.O_RDWR, 0o666)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                os.close(fd)
+                break
+            held.append(fd)
+        if len(held) == count:
+            _DOMAIN_LOCKS.extend(held)
+            return base
+        for fd in held:
+            os.close(fd)
+    raise RuntimeError(f'no free block of {count} ROS domain ids in [{first}, {last}]')

@@ -482,13 +482,15 @@ def necessary_conditions(d: float, *, beta1: float = PAPER_BETA1, beta2: float =
     return {'d_bound': d_bound, 'n1': n1, 'n2': n2, 'holds': n1 and n2}
 
 
-def uncertainty_norm_bound(*, variant: Literal['planar', '3d'] = 'planar', grid: int = 25,
+def uncertainty_norm_bound(*, variant: Literal['planar', '3d'] = 'planar', grid: int = 41,
                            refine: bool = True) -> float:
     """sup over q, q_r of ||J^+(q)^T (J(q_r) - J(q))^T|| for the Sec. VI arm.
 
     F = h J^+T dJ^T needs F^T F <= I, so h <= 1 / (this bound) is the largest h for which the
     theorem covers every tracking error; with (N2) h > 1 the theorem's usable window is
-    1 < h <= 1 / bound.  Grid over the 4 angles (``grid`` points each) then Nelder-Mead.
+    1 < h <= 1 / bound.  Exhaustive grid over the 4 angles (``grid`` points each, vectorised:
+    ||J^+T dJ^T||^2 = lambda_max((J^T J)^-1 dJ^T dJ), a 2 x 2 eigenvalue), then Nelder-Mead from
+    the best grid point.
     """
     from scipy.optimize import minimize
 
@@ -499,30 +501,27 @@ def uncertainty_norm_bound(*, variant: Literal['planar', '3d'] = 'planar', grid:
     def norm_at(x: FloatArray) -> float:
         J = nonminimal_jacobian(params, x[:2], variant=variant)
         Jr = nonminimal_jacobian(params, x[2:], variant=variant)
-        Jp = np.linalg.pinv(J)
-        return float(np.linalg.norm(Jp.T @ (Jr - J).T, 2))
+        return float(np.linalg.norm(np.linalg.pinv(J).T @ (Jr - J).T, 2))
 
     angles = np.linspace(-np.pi, np.pi, grid, endpoint=False)
-    # The Jacobians depend on q only through (q1, q1 + q2); evaluate on the grid in a loop of
-    # grid^2 Jacobians and grid^4 cheap norms.
-    Js = {}
-    for i, a1 in enumerate(angles):
-        for j, a2 in enumerate(angles):
-            Js[i, j] = nonminimal_jacobian(params, np.array([a1, a2]), variant=variant)
-    pinvT = {key: np.linalg.pinv(J).T for key, J in Js.items()}
+    qs = np.array([(a1, a2) for a1 in angles for a2 in angles])
+    Js = np.array([nonminimal_jacobian(params, q, variant=variant) for q in qs])   # (g2, m, 2)
+    G = np.linalg.inv(np.einsum('imk,iml->ikl', Js, Js))                           # (J^T J)^-1
     best, best_x = -1.0, np.zeros(4)
-    keys = list(Js)
-    for key in keys:
-        Jp = pinvT[key]
-        J = Js[key]
-        for key_r in keys:
-            val = np.linalg.norm(Jp @ (Js[key_r] - J).T, 2)
-            if val > best:
-                best, best_x = float(val), np.array([angles[key[0]], angles[key[1]],
-                                                     angles[key_r[0]], angles[key_r[1]]])
+    for i in range(len(qs)):
+        dJ = Js - Js[i]                                                            # (g2, m, 2)
+        S = np.einsum('rmk,rml->rkl', dJ, dJ)
+        GS = np.einsum('kl,rlj->rkj', G[i], S)
+        tr = GS[:, 0, 0] + GS[:, 1, 1]
+        det = GS[:, 0, 0] * GS[:, 1, 1] - GS[:, 0, 1] * GS[:, 1, 0]
+        lam = 0.5 * (tr + np.sqrt(np.maximum(tr * tr - 4.0 * det, 0.0)))
+        r = int(np.argmax(lam))
+        if lam[r] > best * best:
+            best = float(math.sqrt(lam[r]))
+            best_x = np.concatenate((qs[i], qs[r]))
     if refine:
         res = minimize(lambda x: -norm_at(x), best_x, method='Nelder-Mead',
-                       options={'xatol': 1e-9, 'fatol': 1e-12, 'maxiter': 4000})
+                       options={'xatol': 1e-10, 'fatol': 1e-13, 'maxiter': 4000})
         best = max(best, -float(res.fun))
     return best
 
@@ -584,7 +583,7 @@ def _default_solver_options(solver: str) -> dict[str, Any]:
         # the same feasible/infeasible split (checked against SCS).
         return {'max_iter': 500, 'static_regularization_constant': 1e-7}
     if solver == 'SCS':
-        return {'eps_abs': 1e-9, 'eps_rel': 1e-9, 'max_iters': 200_000}
+        return {'eps_abs': 1e-8, 'eps_rel': 1e-8, 'max_iters': 50_000}
     return {}
 
 

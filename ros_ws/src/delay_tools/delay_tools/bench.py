@@ -150,7 +150,9 @@ def offline(steps: int) -> float:
 def bench_main(args: Any) -> int:
     """Run every measurement ``repeats`` times, interleaved; print medians and ratios."""
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    os.environ.setdefault('ROS_DOMAIN_ID', str(20 + os.getpid() % 200))
+    if 'ROS_DOMAIN_ID' not in os.environ:
+        from delay_plant.ros_common import reserve_domain_ids
+        os.environ['ROS_DOMAIN_ID'] = str(reserve_domain_ids(1))
     cases: dict[str, Callable[[int], float]] = {
         'inprocess_graph': inprocess_graph,
         'inprocess_floor': inprocess_floor,

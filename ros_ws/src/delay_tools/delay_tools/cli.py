@@ -19,6 +19,11 @@ def _run_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep',
                    help='lockstep (deterministic, default) or realtime (wall-clock timer, ZOH, '
                    'watchdog)')
+    p.add_argument('--controller', choices=('computed_torque', 'delay_based', 'pd'),
+                   help='control law (default from the scenario: computed_torque)')
+    p.add_argument('--model', choices=('arm2dof', 'motor_joints'),
+                   help='plant model (default from the scenario: arm2dof)')
+    p.add_argument('--gains', help='gains file the law takes its gains from (from the LMI tools)')
     p.add_argument('--kp', help='computed_torque kp, 1/s^2: one value or comma-separated per joint')
     p.add_argument('--kd', help='computed_torque kd, 1/s: one value or comma-separated per joint')
     p.add_argument('--reference-time', choices=('now', 'stamp'),
@@ -133,6 +138,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     bench_p.add_argument('--json', action='store_true', help='print one JSON object')
     from .analyze_cli import add_parsers as add_analysis_parsers
     add_analysis_parsers(sub)
+    from .gomez_cli import add_parsers as add_gomez_parsers
+    add_gomez_parsers(sub)
+    repro_p = sub.add_parser('reproduce', help="a paper's numbers: paper vs project table",
+                             description='gomez: Theorem 4 LMI checks, margins, exact DDE '
+                             'analysis, and (unless --no-experiment) the noise experiment '
+                             'through the ROS graph.')
+    repro_p.add_argument('paper', choices=('gomez',))
+    repro_p.add_argument('--no-experiment', action='store_true',
+                         help='skip the ROS graph runs (analytic numbers only)')
+    repro_p.add_argument('--out', default='runs/reproduce_gomez',
+                         help='directory for the experiment bags and figures')
+    repro_p.add_argument('--overwrite', action='store_true', help='replace existing bags')
+    repro_p.add_argument('--json', action='store_true', help='print one JSON object')
     exp_p = sub.add_parser('experiment', help="a paper's experiment through the ROS graph",
                            description='gomez: delay-based vs PD on both PUMA joints under the '
                            'chirp noise, one lockstep 1 kHz run each, table + Figs. 1-2.')
@@ -165,6 +183,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command in ('analyze', 'compare'):
         from .analyze_cli import main as analysis_main
         return analysis_main(args)
+    if args.command == 'gomez':
+        from .gomez_cli import main as gomez_main
+        return gomez_main(args)
+    if args.command == 'reproduce':
+        from .reproduce_gomez import reproduce_main
+        return reproduce_main(args)
     if args.command == 'experiment':
         from .gomez_experiment import experiment_main
         return experiment_main(args)

@@ -42,6 +42,10 @@ class DelayLine(Generic[T]):
         self._last_stamp: int | None = None
         self.superseded = 0
 
+    def accepts(self, stamp_ns: int) -> bool:
+        """Whether a sample stamped ``stamp_ns`` would be accepted (stamps strictly increase)."""
+        return self._last_stamp is None or stamp_ns > self._last_stamp
+
     def push(self, stamp_ns: int, item: T, delay_ns: int | None = None) -> None:
         """Accept a sample (stamps strictly increasing) held for ``delay_ns`` (default: d)."""
         if self._last_stamp is not None and stamp_ns <= self._last_stamp:

@@ -19,8 +19,8 @@ class BagError(DelayToolsError):
     """A bag cannot be written or read (missing, truncated, corrupt or inconsistent)."""
 
 
-class GainsFileError(DelayToolsError, ValueError):
-    """A gains file is missing, malformed, or does not fit the scenario."""
+# Gains files are read by the controller node, so their error lives in delay_controller.
+from delay_controller.errors import GainsFileError  # noqa: E402,F401  (re-exported)
 
 
 class LmiError(DelayToolsError):

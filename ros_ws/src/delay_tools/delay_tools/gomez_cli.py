@@ -23,29 +23,54 @@ names the parameter). ``exact`` always exits 0 after a completed analysis.
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import math
 import sys
 import time
 from dataclasses import dataclass
-from typing import Any, Callable, Sequence
+from types import ModuleType
+from typing import TYPE_CHECKING, Any, Callable, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import brentq
 
 from delay_plant.motor_joints import (
     MODEL_NAME, PUMA_DELAY, PUMA_GAINS, PUMA_JOINTS, PUMA_SIGMA, MotorJointParams,
     disturbance_bound, error_dynamics_coefficients)
 
-from . import dde_roots, gomez_lmi
 from .errors import GainsFileError, LmiError
 
+if TYPE_CHECKING:
+    from . import dde_roots, gomez_lmi
+
 __all__ = ['PAPER_PRINTED', 'add_parsers', 'check_result', 'crossing_analysis',
-           'exact_result', 'joint_problem', 'main', 'max_h_result', 'mu_result',
-           'solve_result', 'tune_result']
+           'decay_h_intervals', 'exact_result', 'joint_problem', 'main', 'max_h_result',
+           'mu_result', 'solve_result', 'tune_result']
 
 FloatArray = NDArray[np.float64]
+
+
+class _LazyModule:
+    """A sibling module imported on first attribute access.
+
+    ``gomez_lmi`` imports cvxpy (~2.5 s) and ``dde_roots`` scipy: building the project's parser
+    (``add_parsers``) must not pay for that on every command.
+    """
+
+    def __init__(self, name: str) -> None:
+        self._name = name
+        self._module: ModuleType | None = None
+
+    def __getattr__(self, attr: str) -> Any:
+        if self._module is None:
+            self._module = importlib.import_module(f'{__package__}.{self._name}')
+        return getattr(self._module, attr)
+
+
+if not TYPE_CHECKING:
+    gomez_lmi = _LazyModule('gomez_lmi')
+    dde_roots = _LazyModule('dde_roots')
 
 #: (P, r) printed in Sec. 3 of the paper for joint 1 and joint 2 (sigma = 0.2, h = 0.1).
 PAPER_PRINTED: dict[int, tuple[tuple[tuple[float, float], tuple[float, float]], float]] = {
@@ -53,6 +78,7 @@ PAPER_PRINTED: dict[int, tuple[tuple[tuple[float, float], tuple[float, float]], 
     2: (((4.3420, 0.1300), (0.1300, 0.4258)), 0.0265),
 }
 LAW_NAME = 'delay_based'
+DEFAULT_SOLVER = 'CLARABEL'    #: = gomez_lmi.DEFAULT_SOLVER (not imported here: see _LazyModule)
 DEFAULT_TAU_BOUND = 1.0        #: N m, sup |tau(t)| of the paper's tau(t) = sin(10 t)
 DEFAULT_H_SCAN = 6.0           #: s, end of the exact decay-rate scan
 DEFAULT_N_SCAN = 60            #: steps of that scan (0.1 s)
@@ -163,7 +189,7 @@ def check_result(jp: JointProblem, *, k1: float, k2: float, sigma: float, h: flo
 
 
 def solve_result(jp: JointProblem, *, k1: float, k2: float, sigma: float, h: float,
-                 eps: float = 1e-7, solver: str = gomez_lmi.DEFAULT_SOLVER) -> dict[str, Any]:
+                 eps: float = 1e-7, solver: str = DEFAULT_SOLVER) -> dict[str, Any]:
     """Solve LMI (9) for (P, r) (trace P = 1) and recompute its certificate in numpy.
 
     Raises:
@@ -180,7 +206,7 @@ def solve_result(jp: JointProblem, *, k1: float, k2: float, sigma: float, h: flo
 
 
 def max_h_result(jp: JointProblem, *, k1: float, k2: float, sigma: float,
-                 eps: float = 1e-7, solver: str = gomez_lmi.DEFAULT_SOLVER,
+                 eps: float = 1e-7, solver: str = DEFAULT_SOLVER,
                  h_start: float = 0.1, h_cap: float = 100.0, tol: float = 1e-4) -> dict[str, Any]:
     """Largest h (s) with LMI (9) feasible, with the number of solves and the time taken.
 
@@ -243,7 +269,7 @@ def max_h_result(jp: JointProblem, *, k1: float, k2: float, sigma: float,
 def mu_result(jp: JointProblem, *, k1: float, k2: float, sigma: float, h: float,
               tau_bound: float = DEFAULT_TAU_BOUND, P: FloatArray | None = None,
               r: float | None = None, eps: float = 1e-7,
-              solver: str = gomez_lmi.DEFAULT_SOLVER) -> dict[str, Any]:
+              solver: str = DEFAULT_SOLVER) -> dict[str, Any]:
     """Theorem 4's mu = m ||P|| / (sigma lambda_min(P)) at a given P and its minimum over (9).
 
     m = r_m^2 tau_bound / J_m (rad/s^2) bounds ||eta(t)|| (``disturbance_bound``). ``P``,
@@ -278,7 +304,7 @@ TUNE_SHARES = (0.1, 0.2, 0.3, 0.4, 0.5)
 
 def tune_result(jp: JointProblem, *, sigma: float, h: float,
                 tau_bound: float = DEFAULT_TAU_BOUND, eps: float = 1e-7,
-                solver: str = gomez_lmi.DEFAULT_SOLVER) -> dict[str, Any]:
+                solver: str = DEFAULT_SOLVER) -> dict[str, Any]:
     """The paper's tuning method (Sec. 3) as a small search.
 
     Step 1: E has characteristic polynomial s^2 - a2 s - a1 - b1 (k1 + k2), so E + sigma I is
@@ -381,6 +407,8 @@ def crossing_analysis(jp: JointProblem, *, k1: float, k2: float, d: float = 0.0,
         ``h_stable_max`` (end of the interval starting at 0; None when the loop is stable for
         every h >= 0; 0.0 when it is not stable at h = 0).
     """
+    from scipy.optimize import brentq
+
     a1, a2, b1 = jp.a1, jp.a2, jp.b1
     d = float(d)
     qabs = abs(b1 * k2)
@@ -397,7 +425,7 @@ def crossing_analysis(jp: JointProblem, *, k1: float, k2: float, d: float = 0.0,
     grid = np.linspace(W * 1e-9, 1.05 * W + 1e-9, n)
     vals = f(grid)
     freqs: list[float] = []
-    for i in range(n - 1):
+    for i in range(n - 1 if qabs > 0 else 0):        # k2 = 0: the loop does not depend on h
         if vals[i] == 0.0:
             freqs.append(float(grid[i]))
         elif vals[i] * vals[i + 1] < 0:
@@ -458,6 +486,8 @@ def decay_h_intervals(jp: JointProblem, *, k1: float, k2: float, d: float, sigma
     for d = 0). ``h_decay_sigma_max`` is the end of the interval that starts at h = 0 (0.0 if
     h = 0 already fails; h_scan if it reaches the end of the scan: a lower bound then).
     """
+    from scipy.optimize import brentq
+
     re_min = -float(sigma) - float(guard)
 
     def g(h: float) -> float:
@@ -522,7 +552,8 @@ def _common(p: argparse.ArgumentParser, *, joint_all: bool = False, h: bool = Tr
     if joint_all:
         p.add_argument('--joint', default='all', choices=('1', '2', 'all'),
                        help='PUMA joint of Table 1, or all (default all)')
-        gains_help = ' (one value, or one per joint comma-separated with --joint all)'
+        gains_help = (' (one value, or one per joint comma-separated with --joint all; write '
+                      '--k1=-3,215 when the list starts with a minus sign)')
     else:
         p.add_argument('--joint', required=True, choices=('1', '2'),
                        help='PUMA joint of Table 1 (1 or 2)')
@@ -541,7 +572,7 @@ def _common(p: argparse.ArgumentParser, *, joint_all: bool = False, h: bool = Tr
     if solver:
         p.add_argument('--eps', metavar='EPS', help='strictness margin of LMI (9), >= 0 '
                        '(relative to the normalisation of P; default 1e-7)')
-        p.add_argument('--solver', default=gomez_lmi.DEFAULT_SOLVER, type=str.upper,
+        p.add_argument('--solver', default=DEFAULT_SOLVER, type=str.upper,
                        choices=SOLVERS, help='cvxpy solver (default CLARABEL; SCS to '
                        'cross-check)')
     p.add_argument('--json', action='store_true', help='print one JSON object on stdout')
@@ -620,7 +651,7 @@ def add_parsers(subparsers: argparse._SubParsersAction) -> None:  # type: ignore
     t.add_argument('--h', metavar='S', help=f'intentional delay, s, > 0 (default {PUMA_DELAY:g})')
     t.add_argument('--tau-bound', metavar='NM', help='sup |tau(t)|, N m, for mu (default 1)')
     t.add_argument('--eps', metavar='EPS', help='strictness margin of (9), >= 0 (default 1e-7)')
-    t.add_argument('--solver', default=gomez_lmi.DEFAULT_SOLVER, type=str.upper,
+    t.add_argument('--solver', default=DEFAULT_SOLVER, type=str.upper,
                    choices=SOLVERS, help='cvxpy solver (default CLARABEL)')
     t.add_argument('--json', action='store_true', help='print one JSON object on stdout')
 
@@ -711,7 +742,7 @@ def _pr(args: argparse.Namespace, jp: JointProblem) -> tuple[FloatArray | None, 
 
 def _solver_opts(args: argparse.Namespace) -> dict[str, Any]:
     return {'eps': _num('--eps', getattr(args, 'eps', None), 1e-7, nonneg=True),
-            'solver': getattr(args, 'solver', gomez_lmi.DEFAULT_SOLVER)}
+            'solver': getattr(args, 'solver', DEFAULT_SOLVER)}
 
 
 # ---------------------------------------------------------------------------------- output
@@ -748,7 +779,8 @@ def _text_solve(r: dict[str, Any]) -> list[str]:
              f"({r['solver']} status {r['status']}, {r['seconds']:.3f} s)"]
     if r['P'] is not None:
         lines += [f"  P = {_pstr(r['P'])} (trace 1, scale-free), r = {_g(r['r'])} (scale-free)",
-                  f"  certificate (largest eigenvalue of (9), numpy): {_g(r['certificate'], '+.6g')}"
+                  '  certificate (largest eigenvalue of (9), numpy): '
+                  f"{_g(r['certificate'], '+.6g')}"
                   f" (scale of P); smallest eigenvalue of P: {_g(r['P_min_eig'])}"]
     return lines
 
@@ -806,8 +838,8 @@ def _text_tune(r: dict[str, Any]) -> list[str]:
     line = (f"  paper's gains ({pg['k1']:g}, {pg['k2']:g}) V/rad: max Re eig(E + sigma I) = "
             f"{pg['hurwitz_margin']:.6g} 1/s")
     if 'lmi_feasible' in pg:
-        line += (f", LMI (9) {'feasible' if pg['lmi_feasible'] else 'infeasible'}, mu_min = "
-                 f"{_g(pg['mu_min'])} rad")
+        line += (f", LMI (9) feasible, mu_min = {pg['mu_min']:.6g} rad" if pg['lmi_feasible']
+                 else f", LMI (9) infeasible at h = {r['h']:g} s")
     lines.append(line)
     lines.append(f"  {r['seconds']:.2f} s")
     return lines
@@ -838,9 +870,13 @@ def _text_exact(r: dict[str, Any]) -> list[str]:
         if r['crossing_frequencies']:
             lines.append('  crossing frequencies: ' + ', '.join(
                 f'{w:.6g}' for w in r['crossing_frequencies']) + ' rad/s')
-    iv = ', '.join(f'[{a:.6g}, {b:.6g})' for a, b in r['decay_intervals']) or 'none'
-    lines.append(f"  decay rate >= sigma for h in {iv} s (scan of [0, {r['h_scan']:g}] s, step "
-                 f"{r['scan_step']:g} s); from h = 0 up to {r['h_decay_sigma_max']:.6g} s")
+    iv = ', '.join(f'[{a:.6g}, {b:.6g})' for a, b in r['decay_intervals'])
+    scan = f"scan of [0, {r['h_scan']:g}] s, step {r['scan_step']:g} s"
+    if iv:
+        lines.append(f"  decay rate >= sigma for h in {iv} s ({scan}); from h = 0 up to "
+                     f"{r['h_decay_sigma_max']:.6g} s")
+    else:
+        lines.append(f'  decay rate >= sigma for no h ({scan})')
     lines.append(f"  {r['seconds']:.2f} s")
     return lines
 
@@ -930,7 +966,7 @@ def _run_solve(args: argparse.Namespace) -> int:
             print(f'gomez solve: LMI (9) infeasible for some joint; no gains file written to '
                   f'{args.gains_out}', file=sys.stderr)
         else:
-            from .gains import write_gains
+            from delay_controller.gains import write_gains
             contents = _gains_file_contents(results, jps, sigma, h, opts['eps'], opts['solver'])
             try:
                 g = write_gains(args.gains_out, overwrite=args.overwrite, **contents)

@@ -55,6 +55,9 @@ def node_parameters(scenario: Scenario, bag: Path, *, mode: str = 'lockstep',
     if scenario.controller == 'delay_based':
         controller['rate_hz'] = float(scenario.rate_hz)
     controller['min_command_subscribers'] = 2 if record else 1
+    if scenario.gains_file:
+        controller['gains_file'] = str(Path(scenario.gains_file).resolve())
+        controller['expected_delay'] = float(scenario.delay)
     plant: dict[str, Any] = {
         'model': scenario.model, 'mode': mode, 'rate_hz': float(scenario.rate_hz),
         'substeps': int(scenario.substeps), 'duration': float(scenario.duration),
@@ -129,7 +132,12 @@ def relay_parameters(scenario: Scenario, mode: str = 'lockstep') -> dict[str, An
 
 def scenario_manifest(scenario: Scenario, mode: str = 'lockstep') -> dict[str, Any]:
     """What the bag manifest says about the scenario: parameters, mode, delay models."""
-    return {'scenario': scenario.to_dict(), 'mode': mode,
+    gains = None
+    if scenario.gains_file:
+        import hashlib
+        gains = {'path': str(scenario.gains_file),
+                 'sha256': hashlib.sha256(Path(scenario.gains_file).read_bytes()).hexdigest()}
+    return {'scenario': scenario.to_dict(), 'mode': mode, 'gains': gains,
             'delay_model': scenario.channel_model().to_dict(),
             'command_delay_model': {'kind': 'constant', 'delay': scenario.command_delay}
             if scenario.command_delay > 0 else None,
@@ -144,10 +152,16 @@ def write_params_file(params: dict[str, dict[str, Any]], path: Path) -> Path:
 
 
 def child_environment() -> dict[str, str]:
-    """The environment of every node process: localhost discovery, the run's domain id."""
+    """The environment of every node process: localhost discovery, the run's domain id.
+
+    Unless the user set ROS_DOMAIN_ID, this process reserves one no other run of the project
+    holds (and keeps it while it lives), so concurrent runs never share a domain.
+    """
+    if 'ROS_DOMAIN_ID' not in os.environ:
+        from delay_plant.ros_common import reserve_domain_ids
+        os.environ['ROS_DOMAIN_ID'] = str(reserve_domain_ids(1))
     env = dict(os.environ)
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    env.setdefault('ROS_DOMAIN_ID', str(20 + os.getpid() % 200))
     env['PYTHONUNBUFFERED'] = '1'
     return env
 
@@ -159,10 +173,21 @@ class LaunchResult:
     bag: Path
     returncodes: dict[str, int | None] = field(default_factory=dict)
     wall_seconds: float = 0.0
+    failed: str = ''
 
     @property
     def ok(self) -> bool:
-        return self.returncodes.get('plant') == 0 and self.returncodes.get('recorder', 0) == 0
+        return not self.failed and self.returncodes.get('plant') == 0 and \
+            self.returncodes.get('recorder', 0) == 0
+
+
+def _die_with_parent() -> None:
+    """In the child, before exec: get SIGTERM if the launcher dies (Linux prctl)."""
+    try:
+        import ctypes
+        ctypes.CDLL('libc.so.6', use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
 
 
 def _stop(proc: subprocess.Popen, timeout: float) -> int | None:
@@ -185,6 +210,8 @@ def launch(scenario: Scenario, bag: Path, *, overwrite: bool = False, record: bo
         ScenarioError: the bag directory exists and ``overwrite`` is false.
     """
     bag = Path(bag)
+    if bag.exists() and not bag.is_dir():
+        raise ScenarioError(f'output {bag} is a file, not a bag directory')
     if bag.exists() and any(bag.iterdir()) and not overwrite:
         raise ScenarioError(f'output {bag} exists; choose another --out or pass --overwrite')
     bag.parent.mkdir(parents=True, exist_ok=True)
@@ -208,13 +235,25 @@ def launch(scenario: Scenario, bag: Path, *, overwrite: bool = False, record: bo
                 procs[name] = subprocess.Popen(
                     [sys.executable, '-m', NODE_MODULES[name], '--ros-args', *rename,
                      '--params-file', str(params_file)],
-                    env=env, stdout=out, stderr=out, stdin=subprocess.DEVNULL)
+                    env=env, stdout=out, stderr=out, stdin=subprocess.DEVNULL,
+                    preexec_fn=_die_with_parent)
             plant = procs['plant']
-            try:
-                plant.wait(limit)
-            except subprocess.TimeoutExpired:
-                print(f'launcher: the plant did not finish within {limit:.0f} s; stopping',
-                      file=sys.stderr)
+            deadline = time.monotonic() + limit
+            while plant.poll() is None:
+                early = [(n, p.returncode) for n, p in procs.items()
+                         if n != 'plant' and p.poll() is not None]
+                if early:
+                    name, code = early[0]
+                    print(f'launcher: the {name} exited early with code {code}; stopping the '
+                          'run', file=sys.stderr)
+                    result.failed = f'{name} exited early with code {code}'
+                    break
+                if time.monotonic() > deadline:
+                    print(f'launcher: the plant did not finish within {limit:.0f} s; stopping',
+                          file=sys.stderr)
+                    result.failed = f'the plant did not finish within {limit:.0f} s'
+                    break
+                time.sleep(0.1)
             if 'recorder' in procs:
                 recorder = procs['recorder']
                 if plant.returncode == 0:
@@ -223,8 +262,9 @@ def launch(scenario: Scenario, bag: Path, *, overwrite: bool = False, record: bo
                     except subprocess.TimeoutExpired:
                         print('launcher: the recorder did not close the bag within 30 s',
                               file=sys.stderr)
-        except KeyboardInterrupt:
+        except (KeyboardInterrupt, SystemExit):
             print('launcher: interrupted, stopping every node', file=sys.stderr)
+            result.failed = 'interrupted'
         finally:
             for name in ('plant', 'controller', 'command_relay', 'relay', 'recorder'):
                 if name in procs:
@@ -240,15 +280,17 @@ def default_scenario() -> Scenario:
 
 
 def default_bag_path(scenario: Scenario, root: Path = Path('runs')) -> Path:
-    """runs/<UTC time>_<controller>_d<delay> (unique per second)."""
+    """runs/<UTC time>_<controller>_d<delay>_<pid> (unique per second and process)."""
     stamp = time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())
-    return root / f'{stamp}_{scenario.controller}_d{scenario.delay:g}'
+    return root / f'{stamp}_{scenario.controller}_d{scenario.delay:g}_{os.getpid()}'
 
 
 def run_main(argv: Sequence[str] | None, *, parser: Any) -> int:
     """``python -m delay_tools run``: see ``--help``."""
     from .summary import format_summary, summarize
     args = parser.parse_args(argv)
+    # SIGTERM (a CI job's stop, `kill`) stops the nodes like Ctrl-C instead of orphaning them.
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     try:
         scenario = Scenario.from_yaml(args.scenario) if args.scenario else default_scenario()
         changes: dict[str, Any] = {}
@@ -270,6 +312,12 @@ def run_main(argv: Sequence[str] | None, *, parser: Any) -> int:
         changes['channel'] = channel_from_args(args, scenario.channel)
         if args.command_delay is not None:
             changes['command_delay'] = args.command_delay
+        if args.gains is not None:
+            changes['gains_file'] = args.gains
+        if args.controller is not None:
+            changes['controller'] = args.controller
+        if args.model is not None:
+            changes['model'] = args.model
         scenario = scenario.replace(**changes)
         scenario.channel_model()
         # Validate everything offline before starting processes.
@@ -289,7 +337,8 @@ def run_main(argv: Sequence[str] | None, *, parser: Any) -> int:
         print(f'run: {exc}', file=sys.stderr)
         return 2
     if not result.ok:
-        print(f'run: failed, exit codes {result.returncodes}', file=sys.stderr)
+        print(f'run: failed ({result.failed or "a node failed"}), exit codes '
+              f'{result.returncodes}', file=sys.stderr)
         return 1
     summary = summarize(bag)
     summary['launch_wall_seconds'] = result.wall_seconds

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import platform
-import subprocess
 import time
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
@@ -25,14 +24,30 @@ def package_versions() -> dict[str, str]:
 
 
 def git_revision(path: Path | None = None) -> str:
-    """``git describe --always --dirty`` of the source tree, or 'unknown'."""
-    here = path or Path(__file__).resolve().parent
-    try:
-        result = subprocess.run(['git', 'describe', '--always', '--dirty'], cwd=here,
-                                capture_output=True, text=True, timeout=5, check=False)
-    except (OSError, subprocess.SubprocessError):
-        return 'unknown'
-    return result.stdout.strip() or 'unknown'
+    """The commit of the source tree, read from ``.git`` (no subprocess: nodes must not fork
+    after ``rclpy.init``), or 'unknown'."""
+    here = (path or Path(__file__)).resolve()
+    for folder in (here, *here.parents):
+        git = folder / '.git'
+        if not git.is_dir():
+            continue
+        try:
+            head = (git / 'HEAD').read_text().strip()
+            if head.startswith('ref: '):
+                ref = head[5:]
+                ref_file = git / ref
+                if ref_file.is_file():
+                    return ref_file.read_text().strip()[:12]
+                packed = git / 'packed-refs'
+                if packed.is_file():
+                    for line in packed.read_text().splitlines():
+                        if line.endswith(' ' + ref):
+                            return line.split()[0][:12]
+                return 'unknown'
+            return head[:12]
+        except OSError:
+            return 'unknown'
+    return 'unknown'
 
 
 def base_manifest() -> dict[str, Any]:

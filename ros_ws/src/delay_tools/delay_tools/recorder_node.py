@@ -33,7 +33,7 @@ from delay_plant.ros_common import diagnostic_array, loop_qos, set_ros_environme
     steady_clock
 
 from .bag import BagWriter, qos_yaml
-from .cdr import import_message_type
+from .cdr import has_header_first, header_stamp_ns, import_message_type
 from .errors import BagError, DelayToolsError
 from .manifest import base_manifest
 
@@ -87,7 +87,8 @@ class RecorderNode(Node):
         self.declare_parameter('message_info', True, ParameterDescriptor(
             description='take publish/receive times from the rmw message info (rclpy\'s '
                         'EventsExecutor cannot deliver it: set false there; publish time is then '
-                        'the header stamp converted to ns, or the receive time)', **ro))
+                        'the header stamp (ns), or the receive time for types without a header)',
+            **ro))
         gp = self.get_parameter
         output = str(gp('output').value)
         if not output:
@@ -98,12 +99,6 @@ class RecorderNode(Node):
             raise BagError(f'parameter manifest_json is not valid JSON: {exc}') from None
         if not isinstance(extra, dict):
             raise BagError('parameter manifest_json must be a JSON object')
-        self.writer = BagWriter(output, overwrite=bool(gp('overwrite').value))
-        self.manifest = {**base_manifest(), **extra,
-                         'ros_domain_id': os.environ.get('ROS_DOMAIN_ID', '0')}
-        self.writer.add_metadata('delay_loop_manifest', {
-            k: v if isinstance(v, str) else json.dumps(v, sort_keys=True)
-            for k, v in self.manifest.items()})
         self.qos = loop_qos(int(gp('qos_depth').value))
         depth_yaml = qos_yaml(reliability='reliable', durability='transient_local',
                               history='keep_last', depth=int(gp('qos_depth').value))
@@ -117,12 +112,24 @@ class RecorderNode(Node):
             topic, sep, msgtype = str(item).partition('=')
             if not sep or not topic.startswith('/'):
                 raise BagError(f'parameter extra_topics: expected /topic=pkg/msg/Type, got {item!r}')
+            try:
+                import_message_type(msgtype)
+            except DelayToolsError as exc:
+                raise BagError(f'parameter extra_topics: {exc}') from None
             self.topics[topic] = msgtype
             self.extra.append(topic)
-        self.tick_topics = TICK_TOPICS + tuple(t for t in self.extra if t.startswith(
-            '/joint_command'))
+        self.tick_topics = TICK_TOPICS + tuple(
+            t for t in self.extra if t.startswith('/joint_command') or t == '/joint_states/true')
         if str(gp('mode').value) == 'realtime':
             self.tick_topics = GATE_TOPICS
+        self.writer = BagWriter(output, overwrite=bool(gp('overwrite').value))
+        self.manifest = {**base_manifest(), **extra,
+                         'ros_domain_id': os.environ.get('ROS_DOMAIN_ID', '0'),
+                         'ros_automatic_discovery_range':
+                             os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE', '')}
+        self.writer.add_metadata('delay_loop_manifest', {
+            k: v if isinstance(v, str) else json.dumps(v, sort_keys=True)
+            for k, v in self.manifest.items()})
         for topic, msgtype in self.topics.items():
             self.writer.add_topic(topic, msgtype, offered_qos_profiles=depth_yaml)
         self.expected_ticks: int | None = None
@@ -149,9 +156,13 @@ class RecorderNode(Node):
             source = int(info.get('source_timestamp', 0)) or received
             self._store(topic, data, received, source)
 
+        stamped = has_header_first(msg_class)
+
         def on_message(data: bytes, topic: str = topic) -> None:
             received = time.time_ns()
-            self._store(topic, data, received, received)
+            # No message info: the publish time is the header stamp where there is one.
+            source = header_stamp_ns(data) if stamped else received
+            self._store(topic, data, received, source)
 
         callback = on_message_info if self.get_parameter('message_info').value else on_message
         self.subs[topic] = self.create_subscription(msg_class, topic, callback, self.qos,

@@ -4,7 +4,8 @@ Generic over the message type (raw CDR in, the same bytes out); the delay is mea
 message's ``header.stamp`` (acquisition time), never from its arrival. In ``lockstep`` each input
 is a tick: the relay emits exactly one message per input, the newest one due (stamp + d <= tick),
 or the first message received while none is due yet (the initial history).
-In ``realtime`` every message is emitted once, in stamp order, at the first /clock time >= stamp + d.
+In ``realtime`` the first message is emitted at once (initial history) and every message once
+more, in stamp order, at the first /clock time >= stamp + d.
 """
 
 from __future__ import annotations
@@ -89,6 +90,7 @@ class RelayNode(Node):
         self.channel = Channel(self.model)
         self.line: DelayLine[bytes] = DelayLine(int(round(delay * 1e9)), order=self.model.order)
         self.relayed = 0
+        self.history_sent = False
         self.rejected = 0
         qos = loop_qos(int(gp('qos_depth').value))
         self.publisher = self.create_publisher(msg_class, str(gp('output_topic').value), qos)
@@ -115,6 +117,8 @@ class RelayNode(Node):
     def _on_input(self, data: bytes) -> None:
         try:
             stamp_ns = header_stamp_ns(data)
+            if not self.line.accepts(stamp_ns):  # before drawing: keep the draws in step
+                raise RelayError(f'sample stamp {stamp_ns} ns is not after the previous one')
             delay_ns = self.channel.draw()
             if delay_ns is None:
                 self.line.note_dropped(stamp_ns, data)
@@ -123,6 +127,12 @@ class RelayNode(Node):
             if self.mode == 'lockstep':
                 _, out = self.line.release(stamp_ns)
                 self.publisher.publish(out)
+                self.relayed += 1
+            elif not self.history_sent:
+                self.history_sent = True
+                # Realtime initial history: the first sample goes out at once (so the controller
+                # can start), and again when it is due.
+                self.publisher.publish(data)
                 self.relayed += 1
         except RelayError as exc:
             self.rejected += 1

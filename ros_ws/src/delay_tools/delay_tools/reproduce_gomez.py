@@ -73,8 +73,8 @@ def analytic_results(*, sigma: float = PUMA_SIGMA, h: float = PUMA_DELAY,
                      ) -> dict[str, Any]:
     """Every analytic figure of the Gomez example, per PUMA joint (see the module docstring).
 
-    Takes about 4-5 s on a 2-core machine (single-threaded BLAS); the two decay scans
-    dominate.
+    Takes about 3 s on the idle 2-core machine with single-threaded BLAS (the joint-2 decay
+    scan and the two bisections dominate); several times longer with multi-threaded BLAS.
 
     Args:
         sigma: decay parameter, 1/s; h: intentional delay, s (defaults: the paper's).
@@ -226,3 +226,42 @@ def format_table(results: dict[str, Any]) -> str:
     notes.append('LMI (9) guarantees decay rate sigma for h < h_max; the exact decay bound '
                  'shows its conservatism.')
     return '\n'.join(lines + ['note: ' + n for n in notes])
+
+
+def reproduce_main(args: Any) -> int:
+    """``python -m delay_tools reproduce gomez [--no-experiment] [--json]``.
+
+    With the experiment, each joint also gets ``experiment``: ``tracking_rms`` per controller
+    (rad) and ``feedback_voltage_rms_ratio_noise`` (PD / delay-based); the full experiment
+    result (bags, figures, every metric) is under the top-level ``experiment``.
+    """
+    import json
+    import sys
+    from pathlib import Path
+
+    from .errors import DelayToolsError
+    results = analytic_results()
+    if not args.no_experiment:
+        from .gomez_experiment import format_experiment, run_experiment
+        try:
+            experiment = run_experiment(Path(args.out), overwrite=args.overwrite)
+        except (DelayToolsError, ValueError) as exc:
+            print(f'reproduce: experiment failed: {exc}', file=sys.stderr)
+            return 1
+        for joint, row in experiment['joints'].items():
+            results[joint]['experiment'] = {
+                'tracking_rms': row['tracking_rms'],
+                'feedback_voltage_rms_ratio_noise': row['feedback_voltage_rms_ratio_noise'],
+                'voltage_rms_ratio_noise': row['voltage_rms_ratio_noise'],
+            }
+        results['experiment'] = experiment
+    if args.json:
+        print(json.dumps(results, sort_keys=True, default=float))
+        return 0
+    print(format_table(results))
+    if 'experiment' in results:
+        print()
+        print(format_experiment(results['experiment']))
+        for path in results['experiment'].get('figures', []):
+            print(f'figure: {path}')
+    return 0

@@ -35,6 +35,8 @@ class Scenario:
             chirp or white; amplitude rad; f0, f1 Hz; windows [[start, end], ...] s; seed).
         controller_model_params: the constants of the model the law is built on, when they differ
             from the plant's (model error); None = the plant's ``model_params``.
+        gains_file: a gains file the law takes its gains from (checked against law, model,
+            joints and the measurement delay).
         command_delay: constant delay of a second relay on the command path (input delay), s;
             0 = no command relay.
     """
@@ -54,6 +56,7 @@ class Scenario:
     command_delay: float = 0.0
     noise: dict[str, Any] = field(default_factory=dict)
     controller_model_params: dict[str, Any] | None = None
+    gains_file: str | None = None
 
     def __post_init__(self) -> None:
         if not self.duration > 0:

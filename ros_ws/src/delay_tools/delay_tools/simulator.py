@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from delay_controller.factory import make_law
+from delay_controller.factory import make_law, params_with_gains
 from delay_controller.laws import Measurement
 from delay_plant.models import make_model
 from delay_plant.plant import PlantStepper
@@ -69,6 +69,10 @@ def simulate(scenario: Scenario) -> SimulationResult:
         params['rate_hz'] = scenario.rate_hz
     law_model = model if scenario.controller_model_params is None else \
         make_model(scenario.model, scenario.law_model_params)
+    if scenario.gains_file:
+        params, _ = params_with_gains(scenario.gains_file, scenario.controller, scenario.model,
+                                      law_model.joint_names, params,
+                                      expected_delay=scenario.delay)
     law = make_law(scenario.controller, law_model, params)
     noise = NoiseSource(scenario.noise_model(), len(model.joint_names))
     channel_model = scenario.channel_model()

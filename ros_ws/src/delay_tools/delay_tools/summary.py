@@ -65,7 +65,7 @@ def _cell(value: Any, fmt: str) -> str:
 def format_summary(summary: dict[str, Any]) -> str:
     """A short table for the terminal (``-`` for a value the bag cannot give)."""
     lines = [f"bag: {summary['bag']}",
-             f"{'joint':<10}{'rms error [rad]':>18}{'max error [rad]':>18}{'peak torque [N m]':>20}"]
+             f"{'joint':<10}{'rms error [rad]':>18}{'max error [rad]':>18}{'peak effort':>20}"]
     for name, row in summary['joints'].items():
         lines.append(f"{name:<10}{_cell(row['rms_error'], '.5f'):>18}"
                      f"{_cell(row['max_error'], '.5f'):>18}{_cell(row['effort_peak'], '.3f'):>20}")

@@ -361,7 +361,7 @@ def write_gains(
         'solver': solver, 'certificate': certificate,
     }
     validated = _validate(where, doc, require_ok=False)
-    text = ('# delay_tools gains file (format_version 1): see delay_tools/gains.py\n'
+    text = ('# delay-loop gains file (format_version 1): see delay_controller/gains.py\n'
             + yaml.dump(_document(validated), Dumper=_Dumper, sort_keys=False,
                         default_flow_style=False, allow_unicode=True, width=100))
     raw = text.encode('utf-8')
