@@ -269,7 +269,7 @@ def main(args: Sequence[str] | None = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ControllerError, GainsError, ParameterException, ValueError) as exc:
-        print(f'controller: {exc}', file=sys.stderr)
+        rclpy.logging.get_logger('controller').error(f'refusing to start: {exc}')
         return 2
     finally:
         if node is not None:

@@ -86,6 +86,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from dataclasses import dataclass, field, replace
 from typing import Any, Literal, Mapping, Sequence, Union
 
@@ -555,6 +556,11 @@ class LmiResult:
     D: FloatArray = field(repr=False, default_factory=lambda: np.zeros((0, 0)))
 
     @property
+    def margins(self) -> dict[str, float]:
+        """-lambda_max of each condition (DESIGN.md section 7: > 0 means satisfied)."""
+        return {name: -val for name, val in self.certificate.items()}
+
+    @property
     def worst_margin(self) -> float:
         """min over the conditions of -lambda_max (> 0 iff certified), nan if no values."""
         if not self.certificate:
@@ -599,8 +605,8 @@ class LmiProblem:
             docstring) or ``'full'`` (the dense problem exactly as printed).
         solver: ``'CLARABEL'`` (default) or ``'SCS'`` (or any installed cvxpy SDP solver).
         solver_options: passed to ``Problem.solve``, on top of the defaults (Clarabel:
-            max_iter 500, static_regularization_constant 1e-7; SCS: eps_abs = eps_rel = 1e-9,
-            max_iters 2e5).
+            max_iter 500, static_regularization_constant 1e-7; SCS: eps_abs = eps_rel = 1e-8,
+            max_iters 5e4).
         margin: build the maximum-margin problem instead (see :func:`max_margin`), with
             normalisation ``bound``.
     """
@@ -699,7 +705,12 @@ class LmiProblem:
     def _run(self, warm_start: bool) -> tuple[str, float, float | None]:
         t0 = time.perf_counter()
         try:
-            self.problem.solve(solver=self.solver, warm_start=warm_start, **self.solver_options)
+            with warnings.catch_warnings():
+                # "Solution may be inaccurate": the status says so and is recorded; the numpy
+                # certificate decides anyway.
+                warnings.simplefilter('ignore', UserWarning)
+                self.problem.solve(solver=self.solver, warm_start=warm_start,
+                                   **self.solver_options)
             status = str(self.problem.status)
         except cp.error.SolverError:
             status = 'solver_error'

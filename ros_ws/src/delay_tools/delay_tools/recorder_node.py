@@ -21,7 +21,7 @@ from typing import Any, Sequence
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -81,6 +81,7 @@ class RecorderNode(Node):
         self.declare_parameter('extra_topics', [''], ParameterDescriptor(
             description='more topics to record, each TOPIC=pkg/msg/Type (not waited for)', **ro))
         self.declare_parameter('flush_period', 1.0, ParameterDescriptor(
+            floating_point_range=[FloatingPointRange(from_value=0.01, to_value=3600.0, step=0.0)],
             description='wall seconds between chunk flushes: at most this much data is lost if '
                         'the recorder is killed (recover with python -m delay_tools recover)',
             **ro))
@@ -278,7 +279,7 @@ def main(args: Sequence[str] | None = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (DelayToolsError, ParameterException, ValueError) as exc:
-        print(f'recorder: {exc}', file=sys.stderr)
+        rclpy.logging.get_logger('recorder').error(f'refusing to start: {exc}')
         return 2
     finally:
         if node is not None:

@@ -15,7 +15,7 @@ from typing import Any, Sequence
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -65,9 +65,19 @@ class RelayNode(Node):
             'order': ('stamp', 'stamp (never release an older sample) or overtake'),
             'seed': (0, 'seed of the channel\'s random generator (recorded in the manifest)'),
         }
+        ranges = {'jitter': (0.0, 3600.0), 'delay_min': (0.0, 3600.0), 'delay_max': (-1.0, 3600.0),
+                  'gamma_shape': (1e-6, 1e6), 'drop_probability': (0.0, 1.0),
+                  'p_good_to_bad': (0.0, 1.0), 'p_bad_to_good': (0.0, 1.0),
+                  'loss_good': (0.0, 1.0), 'loss_bad': (0.0, 1.0)}
         for name, (default, description) in channel_params.items():
-            self.declare_parameter(name, default, ParameterDescriptor(
-                description=description, read_only=True))
+            descriptor = ParameterDescriptor(description=description, read_only=True)
+            if name in ranges:
+                low, high = ranges[name]
+                descriptor.floating_point_range = [
+                    FloatingPointRange(from_value=low, to_value=high, step=0.0)]
+            elif name == 'seed':
+                descriptor.integer_range = [IntegerRange(from_value=0, to_value=2**31 - 1, step=1)]
+            self.declare_parameter(name, default, descriptor)
         gp = self.get_parameter
         self.mode = str(gp('mode').value)
         if self.mode not in ('lockstep', 'realtime'):
@@ -155,7 +165,7 @@ def main(args: Sequence[str] | None = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (RelayError, ParameterException, ValueError) as exc:
-        print(f'relay: {exc}', file=sys.stderr)
+        rclpy.logging.get_logger('relay').error(f'refusing to start: {exc}')
         return 2
     finally:
         if node is not None:
