@@ -113,7 +113,7 @@ def test_silent_controller_is_named_after_the_timeout(ros_context) -> None:
         executor.spin_until_future_complete(plant.finished, timeout_sec=30)
         assert plant.finished.result() is False
         assert 'no /joint_command for tick 0' in plant.error
-        assert 'is silent' in plant.error and 'the relay (0 samples released' in plant.error
+        assert 'is silent' in plant.error and 'the relay (no samples released' in plant.error
     finally:
         executor.shutdown()
         plant.destroy_node()

@@ -169,10 +169,11 @@ class PlantNode(Node):
         self.command_sub = self.create_subscription(JointState, self.command_topic,
                                                     self._on_command, loop_qos(
                                                         int(gp('qos_depth').value), history=False))
-        self.delayed_seen = 0
-        self.delayed_watch = self.create_subscription(
-            JointState, '/joint_states/delayed', self._on_delayed_seen,
-            loop_qos(int(gp('qos_depth').value), history=False), raw=True)
+        # Who answered what: the other nodes' /diagnostics (1 Hz) carry their counters, which
+        # name the silent node after a timeout without a per-tick subscription here.
+        self.relay_released: int | None = None
+        self.diag_sub = self.create_subscription(DiagnosticArray, '/diagnostics',
+                                                 self._on_diagnostics, qos)
         order = [str(j) for j in gp('effort_joint_order').value if str(j)] or self.joint_names
         if sorted(order) != sorted(self.joint_names):
             raise PlantError(f'parameter effort_joint_order {order} must list the joints '
@@ -388,19 +389,24 @@ class PlantNode(Node):
     # -- supervision ---------------------------------------------------------------------------
     def _silent_node(self) -> str:
         # A SIGKILLed node stays on the graph for the DDS lease (> 10 s): decide from what the
-        # relay actually released instead: if the tick's delayed sample went out, the relay
-        # did its part and the controller is the silent one.
-        if self.delayed_seen <= self.tick:
-            return (f'the relay ({self.delayed_seen} samples released on /joint_states/delayed '
-                    f'for {self.tick + 1} ticks)')
+        # relay reported it released (its /diagnostics): if the tick's delayed sample went out,
+        # the relay did its part and the controller is the silent one.
+        released = self.relay_released
+        if released is None or released <= self.tick:
+            return (f'the relay ({released if released is not None else "no"} samples released '
+                    f'on /joint_states/delayed for {self.tick + 1} ticks, by its diagnostics)')
         if self.command_topic != '/joint_command':
             return (f'the controller or the command relay (tick {self.tick} was released to the '
                     f'controller, no command came back on {self.command_topic})')
         return (f'the controller (tick {self.tick} was released on /joint_states/delayed, no '
                 '/joint_command came back)')
 
-    def _on_delayed_seen(self, data: bytes) -> None:
-        self.delayed_seen += 1
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            if status.name == 'relay':
+                for kv in status.values:
+                    if kv.key == 'relayed':
+                        self.relay_released = int(kv.value)
 
     def _check_deadline(self) -> None:
         if self.awaiting and time.monotonic() > self.deadline and not self.finished.done():
