@@ -193,8 +193,10 @@ class PlantNode(Node):
         self.watchdog_episodes = 0
         self.watchdog_ticks = 0
         self.step_wall: list[float] = []
+        # Only subscribed when it can be used: every entity costs the executor on each tick.
         self.effort_sub = self.create_subscription(
-            Float64MultiArray, '/effort_controller/commands', self._on_effort_array, qos)
+            Float64MultiArray, '/effort_controller/commands', self._on_effort_array, qos) \
+            if self.mode == 'realtime' or self.command_source == 'effort_controller' else None
         self.status_timer = self.create_timer(1.0, self._publish_status, clock=steady_clock())
         self._startup_began = time.monotonic()
         self._wait_timer = self.create_timer(0.01, self._wait_for_graph, clock=steady_clock())
@@ -214,7 +216,7 @@ class PlantNode(Node):
         if have_clock < need_clock:
             missing.append(f'/clock subscribers {have_clock}/{need_clock}')
         if self.mode == 'lockstep' and self.command_source == 'effort_controller':
-            if self.effort_sub.get_publisher_count() < 1:
+            if self.effort_sub is not None and self.effort_sub.get_publisher_count() < 1:
                 missing.append('/effort_controller/commands publishers 0/1')
         elif self.mode == 'lockstep' and have_cmd < 1:
             missing.append(f'{self.command_topic} publishers 0/1 (controller)')

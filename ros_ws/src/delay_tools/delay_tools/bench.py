@@ -161,6 +161,14 @@ def bench_main(args: Any) -> int:
         'inprocess_graph_recorded': lambda n: inprocess_graph(n, record=True),
         'offline_simulator': offline,
     }
+    if getattr(args, 'cases', None):
+        wanted = args.cases.split(',')
+        unknown = set(wanted) - set(cases)
+        if unknown:
+            print(f'bench: unknown case(s) {sorted(unknown)}; known: {sorted(cases)}',
+                  file=sys.stderr)
+            return 2
+        cases = {name: cases[name] for name in wanted}
     samples: dict[str, list[float]] = {name: [] for name in cases}
     for repeat in range(args.repeats):
         for name, case in cases.items():
@@ -169,13 +177,15 @@ def bench_main(args: Any) -> int:
             print(f'bench: repeat {repeat + 1}/{args.repeats} {name}: {value:.1f} steps/s',
                   file=sys.stderr)
     med = {name: statistics.median(values) for name, values in samples.items()}
-    pair_in = [g / f for g, f in zip(samples['inprocess_graph'], samples['inprocess_floor'])]
-    pair_mp = [g / f for g, f in zip(samples['multiprocess_graph'], samples['multiprocess_floor'])]
+    def paired(graph: str, floor: str) -> float | None:
+        if graph not in samples or floor not in samples:
+            return None
+        return statistics.median(g / f for g, f in zip(samples[graph], samples[floor]))
     report = {
         'steps': args.steps, 'repeats': args.repeats,
         'median_steps_per_second': med, 'samples': samples,
-        'ratio_inprocess_graph_to_floor': statistics.median(pair_in),
-        'ratio_multiprocess_graph_to_floor': statistics.median(pair_mp),
+        'ratio_inprocess_graph_to_floor': paired('inprocess_graph', 'inprocess_floor'),
+        'ratio_multiprocess_graph_to_floor': paired('multiprocess_graph', 'multiprocess_floor'),
         'cpu_count': os.cpu_count(), 'load_average': os.getloadavg(),
     }
     if args.json:
@@ -185,8 +195,10 @@ def bench_main(args: Any) -> int:
     for name, value in med.items():
         shown = ', '.join(f'{v:.0f}' for v in samples[name])
         print(f'{name:<28}{value:>16.1f}   {shown}')
-    print(f"graph / floor, in-process:    {report['ratio_inprocess_graph_to_floor']:.3f} "
-          '(median of paired ratios; target >= 0.80)')
-    print(f"graph / floor, multi-process: {report['ratio_multiprocess_graph_to_floor']:.3f}")
+    for label, key in (('in-process', 'ratio_inprocess_graph_to_floor'),
+                       ('multi-process', 'ratio_multiprocess_graph_to_floor')):
+        if report[key] is not None:
+            print(f'graph / floor, {label + ":":<15}{report[key]:.3f} '
+                  '(median of paired ratios; target >= 0.80)')
     print(f'load average at the end: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores')
     return 0

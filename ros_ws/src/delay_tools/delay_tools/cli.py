@@ -136,6 +136,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     bench_p.add_argument('--steps', type=int, default=3000, help='ticks per measurement')
     bench_p.add_argument('--repeats', type=int, default=3, help='repetitions (medians reported)')
     bench_p.add_argument('--json', action='store_true', help='print one JSON object')
+    bench_p.add_argument('--cases', help='comma-separated subset, e.g. '
+                         'multiprocess_graph,multiprocess_floor (default: all)')
     from .analyze_cli import add_parsers as add_analysis_parsers
     add_analysis_parsers(sub)
     from .gomez_cli import add_parsers as add_gomez_parsers
