@@ -82,9 +82,8 @@ def test_plant_refuses_bad_commands(ros_context) -> None:
     bench = Bench(ros_context, plant)
     bench.listen('/joint_states')
     cmd = bench.publisher('/joint_command')
-    arr = bench.publisher('/effort_controller/commands', Float64MultiArray)
     try:
-        bench.spin_until(lambda: bench.received['/joint_states'] and arr.get_subscription_count())
+        bench.spin_until(lambda: bench.received['/joint_states'])
         cases = [
             ('plant /joint_command', 'one effort for two joints', js(effort=[1.0])),
             ('plant /joint_command', 'three efforts for two joints', js(effort=[1.0, 2.0, 3.0])),
@@ -104,6 +103,26 @@ def test_plant_refuses_bad_commands(ros_context) -> None:
             bench.spin_until(lambda: plant.rejected == before + 1)
             assert plant.tick == 0 and not plant.finished.done()
             ROWS.append((target, what, 'rejected with a logged reason; run goes on'))
+        assert len(bench.received['/joint_states']) == 1  # nothing was applied
+        for k in range(3):  # valid commands still work afterwards: answer ticks 0, 1, 2
+            bench.spin_until(lambda: len(bench.received['/joint_states']) == k + 1)
+            cmd.publish(js(effort=[0.0, 0.0], t_ns=k * 1_000_000))
+        bench.spin_until(lambda: plant.finished.done())
+        assert plant.finished.result() is True and plant.tick == 2
+    finally:
+        bench.close()
+
+
+def test_plant_refuses_bad_effort_arrays(ros_context) -> None:
+    plant = PlantNode(context=ros_context, parameter_overrides=[
+        Parameter('duration', value=0.002), Parameter('min_clock_subscribers', value=0),
+        Parameter('command_source', value='effort_controller'),
+        Parameter('command_timeout', value=60.0)])
+    bench = Bench(ros_context, plant)
+    bench.listen('/joint_states')
+    arr = bench.publisher('/effort_controller/commands', Float64MultiArray)
+    try:
+        bench.spin_until(lambda: bench.received['/joint_states'])
         arrays = [('length 3 for 2 joints', [1.0, 2.0, 3.0]), ('NaN entry', [math.nan, 1.0]),
                   ('absurd magnitude', [0.0, -1e12])]
         for what, data in arrays:
@@ -114,11 +133,6 @@ def test_plant_refuses_bad_commands(ros_context) -> None:
             ROWS.append(('plant /effort_controller/commands', what,
                          'rejected with a logged reason; run goes on'))
         assert len(bench.received['/joint_states']) == 1  # nothing was applied
-        for k in range(3):  # valid commands still work afterwards: answer ticks 0, 1, 2
-            bench.spin_until(lambda: len(bench.received['/joint_states']) == k + 1)
-            cmd.publish(js(effort=[0.0, 0.0], t_ns=k * 1_000_000))
-        bench.spin_until(lambda: plant.finished.done())
-        assert plant.finished.result() is True and plant.tick == 2
     finally:
         bench.close()
 

@@ -14,7 +14,7 @@ setup(
         ('share/' + package_name + '/config', glob('config/*.yaml') + glob('delay_tools/config/*.yaml')),
     ],
     package_data={package_name: ['config/*.yaml']},
-    install_requires=['setuptools', 'numpy', 'scipy', 'pyyaml', 'mcap', 'rosbags', 'matplotlib', 'cvxpy',
+    install_requires=['setuptools', 'numpy', 'scipy', 'pyyaml', 'mcap', 'rosbags', 'matplotlib', 'cvxpy', 'clarabel', 'scs',
                       'delay_plant', 'delay_controller'],
     zip_safe=True,
     maintainer='delay-loop team',

@@ -61,6 +61,9 @@ Necessary conditions (proved here, checked numerically in the tests)
      side > 0: a contradiction.  The paper's h = 0.1 therefore makes (9)-(13) infeasible for every
      d > 0, whatever beta1, beta2, delta1, delta2; physically, ||F|| <= 1 with h <= 1 lets the
      uncertainty cancel the whole feedback, which no K survives.
+     For the Sec. VI arm, sup ||J^+T dJ^T|| = 0.8339 (:func:`uncertainty_norm_bound`), so
+     ||F|| <= 1 for every tracking error needs h <= 1.199: the theorem is usable globally only for
+     1 < h <= 1.199 (larger h makes it a local result, valid while ||J^+T dJ^T|| <= 1/h).
 
 Structure used to solve fast (exact, not an approximation)
 ----------------------------------------------------------
@@ -88,7 +91,7 @@ import math
 import time
 import warnings
 from dataclasses import dataclass, field, replace
-from typing import Any, Literal, Mapping, Sequence, Union
+from typing import Any, Iterator, Literal, Mapping, Sequence, Union
 
 import cvxpy as cp
 import numpy as np
@@ -555,6 +558,29 @@ class LmiResult:
     solver_seconds: float | None  # the solver's own time
     D: FloatArray = field(repr=False, default_factory=lambda: np.zeros((0, 0)))
 
+    def gains_fields(self) -> dict[str, Any]:
+        """Keyword arguments for ``delay_controller.gains.write_gains`` (law lmi_nonminimal).
+
+        The caller adds path, model and joint_names.  ``D`` is stored with K so a controller can
+        check it was designed for its model.
+        """
+        cert: dict[str, Any] = dict(self.certificate)
+        cert['ok'] = bool(self.feasible)
+        matrices: dict[str, Any] = {'D': self.D}
+        if self.K is not None:
+            matrices['K'] = self.K
+        return {
+            'law': 'lmi_nonminimal',
+            'delay': self.d,
+            'design': {**self.design.as_dict(), 'structure': self.structure},
+            'matrices': matrices,
+            'scalars': {'d': self.d, 'worst_margin': self.worst_margin}
+            if self.certificate else {'d': self.d},
+            'solver': {'name': self.solver, 'status': self.status,
+                       'seconds': float(self.solve_seconds)},
+            'certificate': cert,
+        }
+
     @property
     def margins(self) -> dict[str, float]:
         """-lambda_max of each condition (DESIGN.md section 7: > 0 means satisfied)."""
@@ -853,7 +879,7 @@ class MaxDelayResult:
     statuses: list[tuple[float, str, bool]]   # (d, solver status, certified feasible)
     best: LmiResult | None = None             # the certified solve at d_max
 
-    def __iter__(self):  # type: ignore[no-untyped-def]
+    def __iter__(self) -> Iterator[Any]:
         return iter((self.d_max, self.solves, self.seconds, self.statuses))
 
 
@@ -872,7 +898,9 @@ def max_delay(D: ModelSpec = 'planar', *, beta1: float = PAPER_BETA1, beta2: flo
     (the usual assumption; the statuses are returned to check).  If (N2) fails, returns None
     without solving.  Bisection stops when the bracket [lo, hi] is narrower than both ``tol``
     (s, absolute) and ``rtol * hi`` (so a d_max of a few ms is still found to 1 %); the returned
-    d_max is the certified lower end lo.
+    d_max is the certified lower end lo.  An explicit ``d_hi`` that is itself feasible is
+    returned as is (then d_max >= d_hi).  With ``problem`` an existing :class:`LmiProblem` is
+    re-solved (D, structure, solver and solver_options are then taken from it).
 
     Returns:
         :class:`MaxDelayResult`; iterating it gives (d_max or None, solves, seconds, statuses).
