@@ -114,3 +114,42 @@ def test_two_runs_at_once_pick_distinct_domains_and_never_see_each_other(tmp_pat
         assert np.all(np.diff(series['/joint_states'].stamp_ns) == 1_000_000)
     assert domains[0] != domains[1]
     assert str(os.environ['ROS_DOMAIN_ID']) not in map(str, domains)  # not the test session's
+
+
+def test_realtime_relay_restart_watchdog_takes_over_and_the_run_continues(tmp_path: Path) -> None:
+    scenario = Scenario(duration=8.0, delay=0.05, rate_hz=200.0)
+    params = node_parameters(scenario, tmp_path / 'unused', mode='realtime', record=False)
+    params['plant']['watchdog_periods'] = 20
+    params['plant']['safe_effort'] = 'gravity'
+    params_file = write_params_file(params, tmp_path / 'params.yaml')
+    env = child_environment()
+    env['ROS_DOMAIN_ID'] = str(int(os.environ.get('ROS_DOMAIN_ID', '100')) + 5)
+    procs = {name: start(name, params_file, env, tmp_path / f'{name}.log')
+             for name in ('relay', 'controller', 'plant')}
+    second = None
+    try:
+        end = time.monotonic() + 60
+        while 'graph matched' not in (tmp_path / 'plant.log').read_text():
+            assert time.monotonic() < end, (tmp_path / 'plant.log').read_text()[-2000:]
+            assert procs['plant'].poll() is None, (tmp_path / 'plant.log').read_text()[-2000:]
+            time.sleep(0.1)
+        time.sleep(1.5)
+        procs['relay'].send_signal(signal.SIGTERM)
+        assert procs['relay'].wait(10) == 0, (tmp_path / 'relay.log').read_text()[-2000:]
+        time.sleep(1.0)
+        second = start('relay', params_file, env, tmp_path / 'relay2.log')
+        assert procs['plant'].wait(120) == 0, (tmp_path / 'plant.log').read_text()[-3000:]
+    finally:
+        for proc in [*procs.values(), second]:
+            if proc is not None and proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+                try:
+                    proc.wait(10)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+    log = (tmp_path / 'plant.log').read_text()
+    assert 'watchdog: no valid command for 20 periods' in log
+    assert 'applying gravity effort' in log
+    back = log.index('watchdog: valid commands again')
+    assert back > log.index('watchdog: no valid command')
+    assert 'finished: 1601 ticks' in log
