@@ -7,11 +7,8 @@ the decay rate of a time-domain simulation.
 
 from __future__ import annotations
 
-import ctypes
-import glob
 import os
 from math import factorial
-from typing import Iterator
 
 import numpy as np
 import pytest
@@ -25,32 +22,8 @@ from delay_tools.dde_roots import (
 
 
 @pytest.fixture(autouse=True, scope='module')
-def _single_threaded_openblas() -> Iterator[None]:
-    """Run numpy's OpenBLAS single-threaded in this module (restored afterwards).
-
-    The collocation eigenproblems are small (~50-400); on the shared 2-core test machine a
-    multi-threaded dgeev of that size was measured 5-10x slower than a single-threaded one
-    (oversubscription), which made this file take ~45 s instead of ~6 s. No-op when numpy's
-    bundled scipy-openblas is not found.
-    """
-    libdir = os.path.join(os.path.dirname(os.path.dirname(np.__file__)), 'numpy.libs')
-    lib = None
-    for path in glob.glob(os.path.join(libdir, 'libscipy_openblas64_*.so')):
-        try:
-            lib = ctypes.CDLL(path)
-            get, put = lib.scipy_openblas_get_num_threads64_, lib.scipy_openblas_set_num_threads64_
-        except (OSError, AttributeError):
-            lib = None
-        break
-    if lib is None:
-        yield
-        return
-    before = int(get())
-    put(1)
-    try:
-        yield
-    finally:
-        put(before)
+def _blas(single_threaded_openblas: None) -> None:
+    """Small dense eigenproblems: single-threaded BLAS (conftest)."""
 
 
 def joint_system(i: int) -> tuple[np.ndarray, np.ndarray]:

@@ -7,12 +7,10 @@ test_dde_roots.py (which hold the evidence, e.g. for the joint-2 erratum of the 
 from __future__ import annotations
 
 import argparse
-import ctypes
-import glob
 import json
 import os
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 
 import numpy as np
 import pytest
@@ -26,31 +24,8 @@ from delay_tools.reproduce_gomez import JOINT_KEYS, analytic_results, format_tab
 
 
 @pytest.fixture(autouse=True, scope='module')
-def _single_threaded_openblas() -> Iterator[None]:
-    """numpy's OpenBLAS single-threaded in this module, as in test_dde_roots.py (restored after).
-
-    The collocation eigenproblems (~50-800) are 5-10x slower multi-threaded on the shared
-    2-core machine (this file: ~25 s single-threaded, > 60 s otherwise). scripts/test.sh sets
-    OPENBLAS_NUM_THREADS=1 as well; this keeps a bare ``pytest`` run as fast.
-    """
-    libdir = os.path.join(os.path.dirname(os.path.dirname(np.__file__)), 'numpy.libs')
-    lib = None
-    for path in glob.glob(os.path.join(libdir, 'libscipy_openblas64_*.so')):
-        try:
-            lib = ctypes.CDLL(path)
-            get, put = lib.scipy_openblas_get_num_threads64_, lib.scipy_openblas_set_num_threads64_
-        except (OSError, AttributeError):
-            lib = None
-        break
-    if lib is None:
-        yield
-        return
-    before = int(get())
-    put(1)
-    try:
-        yield
-    finally:
-        put(before)
+def _blas(single_threaded_openblas: None) -> None:
+    """Small dense eigenproblems: single-threaded BLAS (conftest)."""
 
 
 def parser() -> argparse.ArgumentParser:
