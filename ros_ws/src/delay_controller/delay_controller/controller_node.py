@@ -52,6 +52,12 @@ LAW_PARAMETER_DOCS: dict[str, tuple[str, str]] = {
     'trajectory_v_max': ('list', 'trapezoid: cruise speed, rad/s'),
     'trajectory_a_max': ('list', 'trapezoid: acceleration, rad/s^2'),
     'trajectory_t_start': ('float', 'trapezoid: start time of the motion, s'),
+    'K': ('list', 'lmi_nonminimal: gain K (m x 2m row-major, or [kp, kd])'),
+    'variant': ('str', "lmi_nonminimal: non-minimal model variant, '3d' or 'planar'"),
+    'inertia_fill': ('str', "lmi_nonminimal: link inertia tensors, 'isotropic' or 'zz'"),
+    'delay': ('float', 'predictor: the measurement delay it predicts over, s (< 0: from stamps)'),
+    'effort_limit': ('list', 'predictor: the plant\'s effort limits it replays, N m'),
+    'prediction_stride': ('float', 'predictor: ticks per RK4 prediction step'),
 }
 
 

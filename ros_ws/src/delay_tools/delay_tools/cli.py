@@ -19,7 +19,8 @@ def _run_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep',
                    help='lockstep (deterministic, default) or realtime (wall-clock timer, ZOH, '
                    'watchdog)')
-    p.add_argument('--controller', choices=('computed_torque', 'delay_based', 'pd'),
+    p.add_argument('--controller', choices=('computed_torque', 'delay_based', 'pd',
+                                            'lmi_nonminimal', 'predictor'),
                    help='control law (default from the scenario: computed_torque)')
     p.add_argument('--model', choices=('arm2dof', 'motor_joints'),
                    help='plant model (default from the scenario: arm2dof)')
@@ -83,6 +84,11 @@ def _sim_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument('--scenario', help='scenario YAML')
     p.add_argument('--duration', type=float, help='simulated time, s')
     p.add_argument('--delay', type=float, help='measurement delay d, s')
+    p.add_argument('--controller', choices=('computed_torque', 'delay_based', 'pd',
+                                            'lmi_nonminimal', 'predictor'),
+                   help='control law (default from the scenario)')
+    p.add_argument('--model', choices=('arm2dof', 'motor_joints'), help='plant model')
+    p.add_argument('--gains', help='gains file the law takes its gains from')
     add_channel_arguments(p)
     p.add_argument('--json', action='store_true', help='print one JSON object')
     return p
@@ -102,6 +108,12 @@ def _sim_main(args: argparse.Namespace) -> int:
         changes['channel'] = channel_from_args(args, scenario.channel)
         if args.command_delay is not None:
             changes['command_delay'] = args.command_delay
+        for key, field_name in (('controller', 'controller'), ('model', 'model'),
+                                ('gains', 'gains_file')):
+            if getattr(args, key) is not None:
+                changes[field_name] = getattr(args, key)
+        if 'controller' in changes and changes['controller'] != scenario.controller:
+            changes['controller_params'] = {}  # the scenario's gains belong to its own law
         scenario = scenario.replace(**changes)
         scenario.channel_model()
         result = simulate(scenario)
@@ -142,6 +154,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     add_analysis_parsers(sub)
     from .gomez_cli import add_parsers as add_gomez_parsers
     add_gomez_parsers(sub)
+    from .bahrami_cli import add_parsers as add_bahrami_parsers
+    add_bahrami_parsers(sub)
     repro_p = sub.add_parser('reproduce', help="a paper's numbers: paper vs project table",
                              description='gomez: Theorem 4 LMI checks, margins, exact DDE '
                              'analysis, and (unless --no-experiment) the noise experiment '
@@ -185,6 +199,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command in ('analyze', 'compare'):
         from .analyze_cli import main as analysis_main
         return analysis_main(args)
+    if args.command in ('lmi', 'margin'):
+        from .bahrami_cli import main as bahrami_main
+        return bahrami_main(args)
     if args.command == 'gomez':
         from .gomez_cli import main as gomez_main
         return gomez_main(args)

@@ -46,13 +46,13 @@ def node_parameters(scenario: Scenario, bag: Path, *, mode: str = 'lockstep',
         if isinstance(value, (list, tuple)):
             controller[key] = [float(v) for v in value]
         elif key in ('kp', 'kd', 'k1', 'k2', 'trajectory_start', 'trajectory_goal',
-                     'trajectory_v_max', 'trajectory_a_max'):
+                     'trajectory_v_max', 'trajectory_a_max', 'effort_limit'):
             controller[key] = [float(value)] * n
         elif isinstance(value, (int, float)) and not isinstance(value, bool):
             controller[key] = float(value)
         else:
             controller[key] = value
-    if scenario.controller == 'delay_based':
+    if scenario.controller in ('delay_based', 'predictor'):
         controller['rate_hz'] = float(scenario.rate_hz)
     controller['min_command_subscribers'] = 2 if record else 1
     if scenario.gains_file:
@@ -314,8 +314,11 @@ def run_main(argv: Sequence[str] | None, *, parser: Any) -> int:
             changes['command_delay'] = args.command_delay
         if args.gains is not None:
             changes['gains_file'] = args.gains
-        if args.controller is not None:
+        if args.controller is not None and args.controller != scenario.controller:
             changes['controller'] = args.controller
+            # the scenario's gains belong to its own law; keep only what was given here
+            changes['controller_params'] = {k: v for k, v in ctrl.items()
+                                            if k not in scenario.controller_params}
         if args.model is not None:
             changes['model'] = args.model
         scenario = scenario.replace(**changes)

@@ -65,7 +65,7 @@ def simulate(scenario: Scenario) -> SimulationResult:
     stepper = PlantStepper.create(model, rate_hz=scenario.rate_hz, substeps=scenario.substeps,
                                   effort_limit=scenario.effort_limit)
     params = dict(scenario.controller_params)
-    if scenario.controller == 'delay_based':
+    if scenario.controller in ('delay_based', 'predictor'):
         params['rate_hz'] = scenario.rate_hz
     law_model = model if scenario.controller_model_params is None else \
         make_model(scenario.model, scenario.law_model_params)

@@ -1,0 +1,33 @@
+"""A controller that really tracks at d = 0.43 s: the model-based predictor through the graph."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from delay_tools.scenario import Scenario
+from delay_tools.signals import load_signals
+from delay_tools.simulator import simulate
+
+from graph_harness import run_graph
+
+pytestmark = [pytest.mark.graph, pytest.mark.timeout(300)]
+
+
+def test_predictor_tracks_at_0_43_s_through_the_graph(tmp_path: Path, ros_context) -> None:
+    scenario = Scenario(controller='predictor', duration=6.0, delay=0.43, rate_hz=200.0)
+    nodes = run_graph(ros_context, scenario, tmp_path / 'predictor')
+    assert nodes['plant'].finished.result() is True, nodes['plant'].error
+    signals = load_signals(tmp_path / 'predictor')
+    states = signals.series['/joint_states']
+    reference = signals.series['/reference']
+    error = states.position - reference.position
+    final = error[states.stamp_ns >= 4_000_000_000]          # the last 2 s
+    assert np.max(np.abs(final)) < 0.05, np.max(np.abs(final), axis=0)
+    sim = simulate(scenario)
+    np.testing.assert_allclose(states.position, sim.position, rtol=0, atol=1e-9)
+    # the standard controller is unstable at this delay (same scenario otherwise)
+    standard = simulate(Scenario(duration=6.0, delay=0.43, rate_hz=200.0))
+    assert np.max(np.abs(standard.tracking_error[-400:])) > 1.0
