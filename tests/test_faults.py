@@ -76,8 +76,11 @@ def test_controller_killed_mid_run_stops_the_plant_and_keeps_the_bag(tmp_path: P
     # and every tick but the last one (unanswered) has its command.
     assert counts['/joint_states'] == counts['/clock'] == published
     assert counts['/joint_states/delayed'] == published
-    assert counts['/joint_command'] == published - 1
-    assert published - 1 <= counts['/reference'] <= published  # killed between the two publishes?
+    # and every tick but the last one (unanswered) has its command - except that the command
+    # in flight when the controller died may have reached the plant but not the recorder (the
+    # dead writer cannot retransmit): at most that one message is missing.
+    assert published - 2 <= counts['/joint_command'] <= published - 1
+    assert published - 2 <= counts['/reference'] <= published
 
 
 def test_two_runs_at_once_pick_distinct_domains_and_never_see_each_other(tmp_path: Path) -> None:
