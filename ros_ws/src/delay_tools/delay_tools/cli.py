@@ -159,11 +159,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     repro_p = sub.add_parser('reproduce', help="a paper's numbers: paper vs project table",
                              description='gomez: Theorem 4 LMI checks, margins, exact DDE '
                              'analysis, and (unless --no-experiment) the noise experiment '
-                             'through the ROS graph.')
-    repro_p.add_argument('paper', choices=('gomez',))
+                             'through the ROS graph. bahrami: d_ana (LMIs), d_sim, the standard '
+                             "controller's limit, exact margins, and (unless --no-experiment) "
+                             'the Fig. 1-3 runs through the ROS graph.')
+    repro_p.add_argument('paper', choices=('gomez', 'bahrami'))
     repro_p.add_argument('--no-experiment', action='store_true',
                          help='skip the ROS graph runs (analytic numbers only)')
-    repro_p.add_argument('--out', default='runs/reproduce_gomez',
+    repro_p.add_argument('--out', default=None,
                          help='directory for the experiment bags and figures')
     repro_p.add_argument('--overwrite', action='store_true', help='replace existing bags')
     repro_p.add_argument('--json', action='store_true', help='print one JSON object')
@@ -206,6 +208,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         from .gomez_cli import main as gomez_main
         return gomez_main(args)
     if args.command == 'reproduce':
+        if args.out is None:
+            args.out = f'runs/reproduce_{args.paper}'
+        if args.paper == 'bahrami':
+            from .reproduce_bahrami import reproduce_main as bahrami_reproduce
+            return bahrami_reproduce(args)
         from .reproduce_gomez import reproduce_main
         return reproduce_main(args)
     if args.command == 'experiment':

@@ -1,0 +1,210 @@
+"""``python -m delay_tools reproduce bahrami``: the first paper's numbers, paper vs project.
+
+Analytic part (offline): the LMIs (9)-(13) at the printed parameters (d_ana), a repaired set,
+the exact linear margins, the nonlinear margins by simulation (d_sim, the standard controller's
+limit). Experiment part (through the ROS graph, skipped with ``--no-experiment``): the Fig. 3
+case (computed torque at d = 0.1 s) and d = 0.43 s with computed torque, the LMI law with the
+certified K of the repaired set, and the model-based predictor; Figs. 1-3-style PNGs.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+PAPER = {'d_ana': 0.43, 'd_sim': 0.51, 'standard_limit': 0.15, 'fig3_delay': 0.1,
+         'fig1_delay': 0.43}
+#: A parameter set for which the LMIs are feasible (found by the feasibility map): only beta2,
+#: h and the deltas changed. h = 10 makes the uncertainty bound |F| <= 1 hold only locally.
+REPAIRED = {'beta1': 1.7, 'beta2': 0.01, 'delta1': 1.0, 'delta2': 1.0, 'h': 10.0}
+RATE_HZ = 200.0     # the d = 0.43 s runs (the predictor integrates 86 steps per tick)
+DURATION = 10.0
+
+
+def analytic_results(out_dir: Path) -> dict[str, Any]:
+    """Everything that needs no ROS graph (gains file of the repaired set written to out_dir)."""
+    from delay_controller.gains import write_gains
+    from delay_plant.arm2dof import JOINT_NAMES
+
+    from .bahrami_cli import _linear_matrices, _sim_margin
+    from .bahrami_lmi import max_delay, max_margin, necessary_conditions, synthesize
+    from .delay_margin import computed_torque_margin, exact_delay_margin
+
+    printed = max_delay('planar')
+    margin = max_margin(PAPER['d_ana'], 'planar')
+    repaired = max_delay('planar', **REPAIRED)
+    synth = synthesize(PAPER['d_ana'], 'planar', **REPAIRED)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    gains = out_dir / 'lmi_repaired_d0.43.yaml'
+    fields = synth.gains_fields()
+    fields['design'] = {**fields['design'], 'variant': 'planar', 'inertia_fill': 'isotropic'}
+    write_gains(gains, model='arm2dof', joint_names=JOINT_NAMES, measurement_delay=PAPER['d_ana'],
+                overwrite=True, **fields)
+    # The delay sweep runs the same K at other delays: a copy without the measurement delay
+    # (the controller refuses a file designed for another delay, by design).
+    sweep = out_dir / 'lmi_repaired_any_delay.yaml'
+    write_gains(sweep, model='arm2dof', joint_names=JOINT_NAMES, measurement_delay=None,
+                overwrite=True, **fields)
+    A, BK, _ = _linear_matrices('lmi_nonminimal', {}, str(gains))
+    lmi_exact = exact_delay_margin(A, BK)
+    lmi_sim = _sim_margin('lmi_nonminimal', {}, d_guess=PAPER['d_ana'], duration=DURATION,
+                          rate=RATE_HZ, d_max=2.0, tol=5e-3, gains=str(sweep))
+    ct = {'kp': [16.0, 16.0], 'kd': [8.0, 8.0], 'reference_time': 'stamp'}
+    ct_exact = computed_torque_margin(16.0, 8.0)
+    ct_sim = _sim_margin('computed_torque', ct, d_guess=0.15, duration=DURATION, rate=500.0,
+                         d_max=1.0, tol=5e-3, gains=None)
+    return {
+        'paper': PAPER,
+        'printed_set': {
+            'd_ana': printed.d_max, 'solves': printed.solves,
+            'statuses': [list(s) for s in printed.statuses],
+            'max_margin_at_0.43': margin.t, 'max_margin_status': margin.status,
+            'necessary_conditions': necessary_conditions(PAPER['d_ana']),
+        },
+        'repaired_set': {'design': REPAIRED, 'd_ana': repaired.d_max,
+                         'solves': repaired.solves, 'seconds': repaired.seconds,
+                         'certified_at_0.43': bool(synth.feasible), 'gains_file': str(gains),
+                         'd_exact_linear_of_K': lmi_exact, 'd_sim_of_K': lmi_sim.get('d_sim'),
+                         'd_sim_reason': lmi_sim.get('reason', '')},
+        'standard_controller': {'kp': 16.0, 'kd': 8.0, 'wn': 4.0,
+                                'd_exact_linear': ct_exact, 'd_sim': ct_sim.get('d_sim'),
+                                'wn_for_paper_limit': 0.647409 / PAPER['standard_limit']},
+    }
+
+
+def _run(name: str, scenario: Any, out_dir: Path, overwrite: bool) -> dict[str, Any]:
+    from .errors import DelayToolsError
+    from .launch import launch
+    from .signals import load_signals
+    from .summary import summarize
+    bag = out_dir / name
+    print(f'reproduce: {name} through the ROS graph -> {bag}', file=sys.stderr)
+    result = launch(scenario, bag, overwrite=overwrite)
+    if not result.ok:
+        raise DelayToolsError(f'run {name} failed: {result.returncodes}')
+    summary = summarize(bag)
+    series = load_signals(bag).series
+    return {'bag': str(bag), 'joints': summary['joints'],
+            'series': (series['/joint_states'], series['/reference'])}
+
+
+def experiment(out_dir: Path, gains: str, *, overwrite: bool) -> dict[str, Any]:
+    """The ROS graph runs and the figures."""
+    from .launch import default_scenario
+    from .scenario import Scenario
+    runs = {
+        'fig3_computed_torque_d0.1': default_scenario(),
+        'computed_torque_d0.43': Scenario(delay=0.43, rate_hz=RATE_HZ, duration=DURATION),
+        'lmi_nonminimal_d0.43': Scenario(delay=0.43, rate_hz=RATE_HZ, duration=DURATION,
+                                         controller='lmi_nonminimal', gains_file=gains),
+        'predictor_d0.43': Scenario(delay=0.43, rate_hz=RATE_HZ, duration=DURATION,
+                                    controller='predictor'),
+    }
+    results = {name: _run(name, scenario, out_dir, overwrite) for name, scenario in runs.items()}
+    figures = plot_figures(results, out_dir)
+    for row in results.values():
+        row.pop('series')
+    return {'runs': results, 'figures': [str(p) for p in figures]}
+
+
+def plot_figures(results: dict[str, Any], out_dir: Path) -> list[Path]:
+    """Fig. 1 (q vs q_r at 0.43 s), Fig. 2 (torques at 0.43 s), Fig. 3 (standard at 0.1 s)."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    paths = []
+
+    def positions(names: list[str], title: str, path: Path) -> None:
+        fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+        for j, ax in enumerate(axes):
+            ref = None
+            for name in names:
+                states, reference = results[name]['series']
+                t = states.stamp_ns * 1e-9
+                ax.plot(t, np.clip(states.position[:, j], -3, 3), lw=1, label=name)
+                ref = (reference.stamp_ns * 1e-9, reference.position[:, j])
+            ax.plot(*ref, 'k--', lw=1, label='$q_r$')
+            ax.set_ylabel(f'q{j + 1} [rad]')
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=7, loc='upper right')
+        axes[-1].set_xlabel('t [s]')
+        fig.suptitle(title)
+        fig.tight_layout()
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        paths.append(path)
+
+    positions(['predictor_d0.43', 'lmi_nonminimal_d0.43', 'computed_torque_d0.43'],
+              'Fig. 1: d = 0.43 s (clipped to +-3 rad)', out_dir / 'bahrami_fig1.png')
+    fig, axes = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
+    states, _ = results['predictor_d0.43']['series']
+    for j, ax in enumerate(axes):
+        ax.plot(states.stamp_ns * 1e-9, states.effort[:, j], lw=1)
+        ax.set_ylabel(f'tau{j + 1} [N m]')
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel('t [s]')
+    fig.suptitle('Fig. 2: joint torques of the predictor at d = 0.43 s')
+    fig.tight_layout()
+    fig.savefig(out_dir / 'bahrami_fig2.png', dpi=110)
+    plt.close(fig)
+    paths.append(out_dir / 'bahrami_fig2.png')
+    positions(['fig3_computed_torque_d0.1'], 'Fig. 3: standard controller at d = 0.1 s',
+              out_dir / 'bahrami_fig3.png')
+    return paths
+
+
+def format_table(res: dict[str, Any]) -> str:
+    """The paper-vs-project table."""
+    def f(x: Any, none: str = 'none (infeasible)') -> str:
+        return none if x is None else (f'{x:.4f} s' if isinstance(x, float)
+                                       and math.isfinite(x) else str(x))
+    p, r, s = res['printed_set'], res['repaired_set'], res['standard_controller']
+    lines = [
+        'Bahrami & Namvar, Sec. VI: paper vs project',
+        f"d_ana, LMIs at the printed set        paper 0.43 s   project {f(p['d_ana'])} "
+        f"(max-margin t* at 0.43 s = {p['max_margin_at_0.43']:.4f} < 0)",
+        f"d_ana, repaired set {REPAIRED}: {f(r['d_ana'])}",
+        f"d_sim of the certified K (repaired)   paper 0.51 s   project "
+        f"{f(r['d_sim_of_K'], 'none:')} {r['d_sim_reason']}",
+        f"exact linear margin of that K         {f(r['d_exact_linear_of_K'])}",
+        f"standard controller limit             paper 0.15 s   project d_sim {f(s['d_sim'])}, "
+        f"exact linear {f(s['d_exact_linear'])} (kp 16, kd 8; 0.15 s needs wn = "
+        f"{s['wn_for_paper_limit']:.2f})",
+    ]
+    exp = res.get('experiment')
+    if exp:
+        lines.append(f"{'run':<28}{'rms e1':>10}{'rms e2':>10}{'max e1':>10}{'max e2':>10}"
+                     f"{'peak tau1':>11}{'peak tau2':>11}")
+        for name, row in exp['runs'].items():
+            j1, j2 = row['joints']['joint1'], row['joints']['joint2']
+            lines.append(f"{name:<28}{j1['rms_error']:>10.4f}{j2['rms_error']:>10.4f}"
+                         f"{j1['max_error']:>10.3f}{j2['max_error']:>10.3f}"
+                         f"{j1['effort_peak']:>11.2f}{j2['effort_peak']:>11.2f}")
+        lines.append('(errors rad, torques N m; the d = 0.43 s runs at 200 Hz, 10 s)')
+    return '\n'.join(lines)
+
+
+def reproduce_main(args: Any) -> int:
+    """CLI entry (see the module docstring)."""
+    from .errors import DelayToolsError
+    out_dir = Path(args.out)
+    try:
+        res = analytic_results(out_dir)
+        if not args.no_experiment:
+            res['experiment'] = experiment(out_dir, res['repaired_set']['gains_file'],
+                                           overwrite=args.overwrite)
+    except (DelayToolsError, ValueError) as exc:
+        print(f'reproduce: {exc}', file=sys.stderr)
+        return 1
+    if args.json:
+        print(json.dumps(res, sort_keys=True, default=lambda o: None if o is None else float(o)))
+    else:
+        print(format_table(res))
+        for path in res.get('experiment', {}).get('figures', []):
+            print(f'figure: {path}')
+    return 0

@@ -1,0 +1,36 @@
+"""``reproduce bahrami --no-experiment``: the paper's numbers checked (values pinned)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(300)]
+
+
+def test_reproduce_bahrami_analytic_numbers(tmp_path: Path) -> None:
+    proc = subprocess.run([sys.executable, '-m', 'delay_tools', 'reproduce', 'bahrami',
+                           '--no-experiment', '--json', '--out', str(tmp_path)],
+                          capture_output=True, text=True, timeout=240, check=False)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    res = json.loads(proc.stdout)
+    # The paper claims d_ana = 0.43 s for the printed set: the LMIs are infeasible for any d.
+    assert res['printed_set']['d_ana'] is None
+    assert res['printed_set']['max_margin_at_0.43'] == pytest.approx(-0.0385, abs=5e-4)
+    assert res['printed_set']['necessary_conditions']['holds'] is False
+    # A repaired set is feasible up to ~0.507 s (Clarabel, eps 1e-6, tol 1e-3) ...
+    assert res['repaired_set']['d_ana'] == pytest.approx(0.507, abs=2e-3)
+    assert res['repaired_set']['certified_at_0.43'] is True
+    # ... but its certified K does not track the nonlinear arm (paper: d_sim = 0.51 s).
+    assert res['repaired_set']['d_sim_of_K'] is None
+    assert res['repaired_set']['d_exact_linear_of_K'] > 1.0
+    # The standard controller (kp 16, kd 8): 0.647409 / 4 exactly, 0.16 s by simulation;
+    # the paper's 0.15 s corresponds to wn = 4.32 rad/s.
+    std = res['standard_controller']
+    assert std['d_exact_linear'] == pytest.approx(0.647409 / 4, rel=1e-5)
+    assert std['d_sim'] == pytest.approx(0.16, abs=0.006)
+    assert std['wn_for_paper_limit'] == pytest.approx(4.316, abs=1e-3)
