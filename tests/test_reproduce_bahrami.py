@@ -34,3 +34,16 @@ def test_reproduce_bahrami_analytic_numbers(tmp_path: Path) -> None:
     assert std['d_exact_linear'] == pytest.approx(0.647409 / 4, rel=1e-5)
     assert std['d_sim'] == pytest.approx(0.16, abs=0.006)
     assert std['wn_for_paper_limit'] == pytest.approx(4.316, abs=1e-3)
+
+
+def test_margin_map_over_wn_and_zeta_locates_the_papers_standard_limit() -> None:
+    proc = subprocess.run([sys.executable, '-m', 'delay_tools', 'margin', '--controller',
+                           'computed_torque', '--map-wn', '3,4,4.32,5', '--map-zeta', '0.7,1.0',
+                           '--json'], capture_output=True, text=True, timeout=120, check=False)
+    assert proc.returncode == 0, proc.stderr
+    rows = {(r['wn'], r['zeta']): r for r in json.loads(proc.stdout)['map']}
+    assert rows[(4.0, 1.0)]['d_exact_linear'] == pytest.approx(0.647409 / 4, rel=1e-5)
+    assert rows[(4.32, 1.0)]['d_exact_linear'] == pytest.approx(0.15, abs=1e-3)  # the paper's
+    # margin falls with wn and is larger with less damping at the same wn
+    assert rows[(3.0, 1.0)]['d_exact_linear'] > rows[(5.0, 1.0)]['d_exact_linear']
+    assert rows[(5.0, 0.7)]['d_exact_linear'] > rows[(5.0, 1.0)]['d_exact_linear']

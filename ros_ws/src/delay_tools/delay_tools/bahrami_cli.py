@@ -159,6 +159,11 @@ def add_parsers(subparsers: argparse._SubParsersAction) -> None:  # type: ignore
                    help='--sim: largest delay searched, s (default 2)')
     g.add_argument('--tol', type=float, default=SIM_TOL,
                    help=f'--sim: bisection tolerance, s (default {SIM_TOL:g})')
+    g.add_argument('--map-wn', metavar='LIST',
+                   help='computed_torque: also map the margins over wn (rad/s, comma-separated) '
+                        'with kp = wn^2, kd = 2 zeta wn')
+    g.add_argument('--map-zeta', metavar='LIST', default='1.0',
+                   help='damping ratios of the map (default 1.0)')
     g.add_argument('--json', action='store_true', help='print one JSON object')
 
 
@@ -427,8 +432,38 @@ def _margin(args: argparse.Namespace) -> int:
             f'{SIM_WINDOW:g} s) '
             f'(or < {SIM_SETTLED:g} rad)'), 'rate_hz': args.rate, 'duration': args.duration,
             'controller_params': sim_params}
+    if getattr(args, 'map_wn', None):
+        if args.controller != 'computed_torque':
+            raise ArgumentProblem('--map-wn is for --controller computed_torque')
+        out['map'] = _margin_map(args)
     _emit(out, args.json)
     return 0
+
+
+def _margin_map(args: argparse.Namespace) -> list[dict[str, Any]]:
+    """Exact linear (and with --sim nonlinear) margins of computed torque over (wn, zeta)."""
+    from .delay_margin import computed_torque_margin
+    try:
+        wns = [float(v) for v in args.map_wn.split(',')]
+        zetas = [float(v) for v in args.map_zeta.split(',')]
+    except ValueError:
+        raise ArgumentProblem('--map-wn and --map-zeta take comma-separated numbers') from None
+    if not all(v > 0 for v in wns + zetas):
+        raise ArgumentProblem('--map-wn and --map-zeta must be > 0')
+    rows = []
+    for zeta in zetas:
+        for wn in wns:
+            kp, kd = wn * wn, 2.0 * zeta * wn
+            row: dict[str, Any] = {'wn': wn, 'zeta': zeta, 'kp': kp, 'kd': kd,
+                                   'd_exact_linear': computed_torque_margin(kp, kd)}
+            if args.sim:
+                sim = _sim_margin('computed_torque', {'kp': [kp, kp], 'kd': [kd, kd],
+                                                      'reference_time': 'stamp'},
+                                  d_guess=row['d_exact_linear'], duration=args.duration,
+                                  rate=args.rate, d_max=args.d_max, tol=args.tol, gains=None)
+                row['d_sim'] = sim['d_sim']
+            rows.append(row)
+    return rows
 
 
 _COMMANDS = {'max-delay': _max_delay, 'synth': _synth}
