@@ -24,6 +24,7 @@ PAPER = {'d_ana': 0.43, 'd_sim': 0.51, 'standard_limit': 0.15, 'fig3_delay': 0.1
 REPAIRED = {'beta1': 1.7, 'beta2': 0.01, 'delta1': 1.0, 'delta2': 1.0, 'h': 10.0}
 RATE_HZ = 200.0     # the d = 0.43 s runs (the predictor integrates 86 steps per tick)
 DURATION = 10.0
+SPOT_CHECK = (0.155, 0.175)   #: s: just inside / outside the simulated d_sim = 0.160 s
 
 
 def analytic_results(out_dir: Path) -> dict[str, Any]:
@@ -105,11 +106,30 @@ def experiment(out_dir: Path, gains: str, *, overwrite: bool) -> dict[str, Any]:
         'predictor_d0.43': Scenario(delay=0.43, rate_hz=RATE_HZ, duration=DURATION,
                                     controller='predictor'),
     }
+    # Spot check of d_sim (computed torque, kp 16, kd 8, delay-aware error, 500 Hz as in the
+    # offline bisection): one graph run just inside, one just outside the simulated margin.
+    stamp = {'kp': [16.0, 16.0], 'kd': [8.0, 8.0], 'reference_time': 'stamp'}
+    for d in SPOT_CHECK:
+        runs[f'spot_check_computed_torque_d{d:g}'] = Scenario(
+            delay=d, rate_hz=500.0, duration=DURATION, controller_params=stamp)
     results = {name: _run(name, scenario, out_dir, overwrite) for name, scenario in runs.items()}
+    from .bahrami_cli import tracks
+    for name in results:
+        if name.startswith('spot_check'):
+            states, reference = results[name]['series']
+            results[name]['tracks'] = _tracks_from_bag(states, reference, tracks)
     figures = plot_figures(results, out_dir)
     for row in results.values():
         row.pop('series')
     return {'runs': results, 'figures': [str(p) for p in figures]}
+
+
+def _tracks_from_bag(states: Any, reference: Any, tracks: Any) -> bool:
+    """The offline bisection's criterion applied to a recorded run."""
+    from types import SimpleNamespace
+    result = SimpleNamespace(stamp_ns=states.stamp_ns,
+                             tracking_error=states.position - reference.position)
+    return bool(tracks(result)[0])
 
 
 def plot_figures(results: dict[str, Any], out_dir: Path) -> list[Path]:
@@ -186,6 +206,9 @@ def format_table(res: dict[str, Any]) -> str:
                          f"{j1['max_error']:>10.3f}{j2['max_error']:>10.3f}"
                          f"{j1['effort_peak']:>11.2f}{j2['effort_peak']:>11.2f}")
         lines.append('(errors rad, torques N m; the d = 0.43 s runs at 200 Hz, 10 s)')
+        for name, row in exp['runs'].items():
+            if 'tracks' in row:
+                lines.append(f"{name}: tracks = {row['tracks']} (ROS graph, the d_sim criterion)")
     return '\n'.join(lines)
 
 
