@@ -31,3 +31,25 @@ def test_predictor_tracks_at_0_43_s_through_the_graph(tmp_path: Path, ros_contex
     # the standard controller is unstable at this delay (same scenario otherwise)
     standard = simulate(Scenario(duration=6.0, delay=0.43, rate_hz=200.0))
     assert np.max(np.abs(standard.tracking_error[-400:])) > 1.0
+
+
+@pytest.mark.parametrize('scale', [0.9, 1.1])
+def test_predictor_with_link_mass_error_through_the_graph(scale, tmp_path: Path,
+                                                          ros_context) -> None:
+    """The law's model differs from the plant's (m1, m2 scaled): the controller node gets the
+    wrong masses through its parameters, the graph still equals the simulator, and the error
+    grows but stays bounded (measured: ~0.27 rad after 5 s offline)."""
+    scenario = Scenario(controller='predictor', duration=6.0, delay=0.43, rate_hz=200.0,
+                        controller_model_params={'m1': 2.24 * scale, 'm2': 1.0 * scale})
+    nodes = run_graph(ros_context, scenario, tmp_path / f'mass{scale}')
+    assert nodes['plant'].finished.result() is True, nodes['plant'].error
+    assert nodes['controller'].get_parameter('arm2dof.m2').value == pytest.approx(scale)
+    signals = load_signals(tmp_path / f'mass{scale}')
+    states = signals.series['/joint_states']
+    sim = simulate(scenario)
+    np.testing.assert_allclose(states.position, sim.position, rtol=0, atol=1e-9)
+    final = np.abs(sim.tracking_error[states.stamp_ns >= 4_000_000_000])
+    exact = simulate(Scenario(controller='predictor', duration=6.0, delay=0.43, rate_hz=200.0))
+    exact_final = np.abs(exact.tracking_error[exact.stamp_ns >= 4_000_000_000])
+    assert final.max() > 2 * exact_final.max()     # the model error shows ...
+    assert final.max() < 1.0                       # ... but the loop stays bounded
