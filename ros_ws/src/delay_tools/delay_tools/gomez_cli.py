@@ -228,34 +228,7 @@ def max_h_result(jp: JointProblem, *, k1: float, k2: float, sigma: float,
         return bool(res.feasible)
 
     t0 = time.perf_counter()
-    lo, hi = 0.0, min(h_start, h_cap)
-    capped = False
-    if ok(hi):
-        lo = hi
-        while True:
-            if lo >= h_cap:
-                capped = True
-                break
-            hi = min(2.0 * lo, h_cap)
-            if not ok(hi):
-                break
-            lo = hi
-    else:
-        while hi > 1e-9:
-            cand = 0.5 * hi
-            if ok(cand):
-                lo = cand
-                break
-            hi = cand
-        else:
-            lo = 0.0
-    if not capped and lo > 0.0:
-        while hi - lo > tol:
-            mid = 0.5 * (lo + hi)
-            if ok(mid):
-                lo = mid
-            else:
-                hi = mid
+    lo, hi, capped = gomez_lmi.bracket_and_bisect(ok, start=h_start, cap=h_cap, tol=tol)
     seconds = time.perf_counter() - t0
     return {'joint': jp.joint, 'k1': float(k1), 'k2': float(k2), 'sigma': float(sigma),
             'eps': float(eps), 'solver': solver, 'tol': float(tol), 'h_cap': h_cap,

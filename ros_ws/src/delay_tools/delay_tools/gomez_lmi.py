@@ -35,7 +35,7 @@ problem; every result's certificate is the largest eigenvalue of L recomputed in
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 import cvxpy as cp
 import numpy as np
@@ -236,32 +236,45 @@ def max_h(
     def ok(h: float) -> bool:
         return solve_theorem4(k1, k2, sigma, h, a1=a1, a2=a2, b1=b1, eps=eps, solver=solver).feasible
 
-    lo, hi = 0.0, min(h_start, h_cap)
+    lo, _, capped = bracket_and_bisect(ok, start=h_start, cap=h_cap, tol=tol)
+    return h_cap if capped else lo
+
+
+def bracket_and_bisect(ok: Callable[[float], bool], *, start: float, cap: float, tol: float,
+                       floor: float = 1e-9) -> tuple[float, float, bool]:
+    """Largest x with ``ok(x)`` for a feasible set (0, x_max): halve/double from ``start``
+    (up to ``cap``), then bisect until the bracket is < ``tol``.
+
+    Returns:
+        (lo, hi, capped): lo the largest x found ok (0.0 if not even ``floor`` is), hi the
+        smallest found not ok, capped True when ``cap`` itself is ok.
+    """
+    lo, hi = 0.0, min(start, cap)
     if ok(hi):
         lo = hi
         while True:
-            if lo >= h_cap:
-                return h_cap
-            hi = min(2.0 * lo, h_cap)
+            if lo >= cap:
+                return cap, cap, True
+            hi = min(2.0 * lo, cap)
             if not ok(hi):
                 break
             lo = hi
     else:
-        while hi > 1e-9:
+        while hi > floor:
             cand = 0.5 * hi
             if ok(cand):
                 lo = cand
                 break
             hi = cand
         else:
-            return 0.0
+            return 0.0, hi, False
     while hi - lo > tol:
         mid = 0.5 * (lo + hi)
         if ok(mid):
             lo = mid
         else:
             hi = mid
-    return lo
+    return lo, hi, False
 
 
 def mu_bound(P: ArrayLike, r: float, m_bound: float, *, sigma: float) -> float:
