@@ -74,3 +74,17 @@ def run_graph(context: Any, scenario: Scenario, bag: Path, *,
         for node in nodes.values():
             node.destroy_node()
     return nodes
+
+
+def record_run(scenario: Scenario, bag: Path) -> Path:
+    """One successful graph run in a fresh rclpy Context (for module-scoped bag fixtures)."""
+    import rclpy
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        nodes = run_graph(context, scenario, bag)
+        assert nodes['plant'].finished.result() is True, nodes['plant'].error
+        assert nodes['recorder'].check['ok'], nodes['recorder'].check
+    finally:
+        rclpy.try_shutdown(context=context)
+    return bag

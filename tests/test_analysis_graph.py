@@ -14,7 +14,7 @@ from delay_tools.analysis import analyze_bag
 from delay_tools.scenario import Scenario
 from delay_tools.simulator import simulate
 
-from graph_harness import run_graph
+from graph_harness import record_run
 
 pytestmark = [pytest.mark.graph, pytest.mark.timeout(300)]
 
@@ -25,18 +25,7 @@ DELAY_TICKS = 50  # d / dt
 
 @pytest.fixture(scope='module')
 def graph_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    import rclpy
-
-    bag = tmp_path_factory.mktemp('analysis_graph') / 'run'
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    try:
-        nodes = run_graph(context, SCENARIO, bag)
-        assert nodes['plant'].finished.result() is True, nodes['plant'].error
-        assert nodes['recorder'].check['ok'], nodes['recorder'].check
-    finally:
-        rclpy.try_shutdown(context=context)
-    return bag
+    return record_run(SCENARIO, tmp_path_factory.mktemp('analysis_graph') / 'run')
 
 
 def test_measured_delays_equal_the_relay_delay_exactly(graph_bag: Path) -> None:

@@ -15,7 +15,7 @@ from delay_tools.scenario import Scenario
 from delay_tools.signals import load_signals
 from delay_tools.simulator import simulate
 
-from graph_harness import run_graph
+from graph_harness import record_run, run_graph
 
 pytestmark = [pytest.mark.graph, pytest.mark.timeout(300)]
 
@@ -34,17 +34,7 @@ def message_data(bag: Path) -> dict[str, list[bytes]]:
 
 @pytest.fixture(scope='module')
 def graph_bag(tmp_path_factory) -> Path:
-    import rclpy
-    bag = tmp_path_factory.mktemp('graph') / 'run_a'
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    try:
-        nodes = run_graph(context, SCENARIO, bag)
-        assert nodes['plant'].finished.result() is True, nodes['plant'].error
-        assert nodes['recorder'].check['ok'], nodes['recorder'].check
-    finally:
-        rclpy.try_shutdown(context=context)
-    return bag
+    return record_run(SCENARIO, tmp_path_factory.mktemp('graph') / 'run_a')
 
 
 def test_bag_counts_one_message_per_tick(graph_bag: Path) -> None:
