@@ -13,8 +13,8 @@ from delay_plant.plant import period_ns_from_rate
 from .errors import LawError
 from .joint_laws import DelayBasedLaw, PDLaw
 from .laws import ComputedTorqueLaw, ControlLaw
-from .nonminimal_law import (NONMINIMAL_DEFAULTS, PREDICTOR_DEFAULTS, make_nonminimal_law,
-                             make_predictor_law)
+from .nonminimal_law import (JOINT_FEEDFORWARD_DEFAULTS, NONMINIMAL_DEFAULTS, PREDICTOR_DEFAULTS,
+                             make_joint_feedforward_law, make_nonminimal_law, make_predictor_law)
 from .reference import REFERENCES, trapezoid_reference
 
 #: Default gains of the computed-torque law: critically damped, wn = 4 rad/s (kp = wn^2,
@@ -111,18 +111,21 @@ LAW_FACTORIES: dict[str, Callable[[PlantModel, Mapping[str, Any]], ControlLaw]] 
     'pd': _pd,
     'lmi_nonminimal': make_nonminimal_law,
     'predictor': make_predictor_law,
+    'joint_feedforward': make_joint_feedforward_law,
 }
 
 #: Every parameter name any law accepts (the controller node declares these).
 LAW_PARAMETERS = sorted(set(COMPUTED_TORQUE_DEFAULTS) | set(DELAY_BASED_DEFAULTS) |
-                        set(PD_DEFAULTS) | set(NONMINIMAL_DEFAULTS) | set(PREDICTOR_DEFAULTS))
+                        set(PD_DEFAULTS) | set(NONMINIMAL_DEFAULTS) | set(PREDICTOR_DEFAULTS) |
+                        set(JOINT_FEEDFORWARD_DEFAULTS))
 
 
 def law_defaults(name: str) -> dict[str, Any]:
     """The default parameters of law ``name``."""
     return dict({'computed_torque': COMPUTED_TORQUE_DEFAULTS, 'delay_based': DELAY_BASED_DEFAULTS,
                  'pd': PD_DEFAULTS, 'lmi_nonminimal': NONMINIMAL_DEFAULTS,
-                 'predictor': PREDICTOR_DEFAULTS}[name])
+                 'predictor': PREDICTOR_DEFAULTS,
+                 'joint_feedforward': JOINT_FEEDFORWARD_DEFAULTS}[name])
 
 
 def make_law(name: str, model: PlantModel, params: Mapping[str, Any] | None = None) -> ControlLaw:

@@ -32,6 +32,18 @@ omega_i^i in R^3; alpha_i = [0, 0, absolute angle]), matching delay_tools.bahram
 K has shape (m, 2m) (u = K e, the sign as synthesised: K = X Z^-1 is a stabilising, i.e.
 "negative", feedback).
 
+``JointFeedforwardLaw`` (law name ``joint_feedforward``) - law (7)-(8) in joint coordinates
+------------------------------------------------------------------------------------------
+    tau(t) = M(q_r(t)) (qdd_r(t) + K e_q(s)) + C(q_r(t), qd_r(t)) qd_r(t) + g(q_r(t)),
+    e_q(s) = [q(s) - q_r(s); qd(s) - qd_r(s)]   (shape (2n,); K has shape (n, 2n)).
+
+Since J^T(q_r) D vdot_r = M(q_r) qdd_r + C(q_r, qd_r) qd_r and J^T(q_r) g_c = g(q_r), this is law
+(7) with its feedback written on the joint error instead of the non-minimal one: feedforward at
+the (undelayed, known) reference, delayed feedback only.  Linearised along the reference it is
+exactly x~' = A0(t) x~ + B K x~(t - d) (B = [0; I]; delay_tools.tracking_linearization), the
+model the corrected LMI (delay_tools.jensen_lmi) and the spectral design certify; their gains
+files are written for this law.
+
 ``PredictorLaw`` (law name ``predictor``) - a model-based predictor, beyond the paper
 -------------------------------------------------------------------------------------
 Computed torque on x_hat(t), the state predicted from the delayed x(s) by integrating the law's
@@ -148,6 +160,49 @@ class NonminimalLmiLaw:
         return Command(effort=J_r.T @ f_d, reference=ref)
 
 
+@dataclass(frozen=True)
+class JointFeedforwardLaw:
+    """Law (7)-(8) in joint coordinates (module docstring): reference feedforward + K e_q(s)."""
+
+    params: arm2dof.Arm2DofParams
+    K: FloatArray
+    reference: ReferenceFn
+    name: str = 'joint_feedforward'
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, 'K', joint_gain_matrix(self.K, 2))
+
+    def error(self, measurement: Measurement) -> FloatArray:
+        """e_q(s) = [q(s) - q_r(s); qd(s) - qd_r(s)], shape (2n,), s = the measurement's stamp."""
+        ref_s = self.reference(ns_to_s(measurement.stamp_ns))
+        return np.concatenate((measurement.position - ref_s.position,
+                               measurement.velocity - ref_s.velocity))
+
+    def step(self, now_ns: int, measurement: Measurement) -> Command:
+        ref = self.reference(ns_to_s(now_ns))
+        qdd = ref.acceleration + self.K @ self.error(measurement)
+        return Command(effort=arm2dof.inverse_dynamics(self.params, ref.position, ref.velocity, qdd),
+                       reference=ref)
+
+
+def joint_gain_matrix(value: Any, n: int) -> FloatArray:
+    """K of shape (n, 2n) (u = K e_q, as :func:`gain_matrix`: a stabilising K is "negative") from
+    a flat row-major list (2 n^2 numbers), a nested list, two numbers [a, b] (K = [a I, b I],
+    e.g. [-16, -8]: a PD) or 2n numbers [a_1..a_n, b_1..b_n] (K = [diag(a), diag(b)])."""
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.size == 2:
+        arr = np.hstack((arr.flat[0] * np.eye(n), arr.flat[1] * np.eye(n)))
+    elif arr.ndim == 1 and arr.size == 2 * n and n != 1:
+        arr = np.hstack((np.diag(arr[:n]), np.diag(arr[n:])))
+    elif arr.ndim == 1 and arr.size == 2 * n * n:
+        arr = arr.reshape(n, 2 * n)
+    if arr.shape != (n, 2 * n) or not np.all(np.isfinite(arr)):
+        raise LawError(f'K must be ({n}, {2 * n}) (nested or {2 * n * n} numbers row-major), '
+                       f'[kp, kd] or [kp_1..kp_{n}, kd_1..kd_{n}], with finite entries; '
+                       f'got shape {np.shape(value)}')
+    return arr
+
+
 @dataclass
 class PredictorLaw:
     """Computed torque on the model-predicted current state (module docstring)."""
@@ -215,6 +270,9 @@ class PredictorLaw:
 NONMINIMAL_DEFAULTS: dict[str, Any] = {
     'K': [-16.0, -8.0], 'variant': 'planar', 'inertia_fill': 'isotropic', 'reference': 'bahrami',
 }
+#: Default K = [-16 I, -8 I] (the same PD as the computed-torque default); gains files from
+#: ``lmi synth --formulation jensen`` and ``margin design`` replace it.
+JOINT_FEEDFORWARD_DEFAULTS: dict[str, Any] = {'K': [-16.0, -8.0], 'reference': 'bahrami'}
 PREDICTOR_DEFAULTS: dict[str, Any] = {
     'kp': [16.0, 16.0], 'kd': [8.0, 8.0], 'reference': 'bahrami', 'delay': -1.0,
     'rate_hz': 1000.0, 'effort_limit': [50.0, 50.0], 'prediction_stride': 1.0,
@@ -244,6 +302,17 @@ def make_nonminimal_law(model: PlantModel, params: Mapping[str, Any]) -> Nonmini
     return NonminimalLmiLaw(model.params, merged['K'], _reference(merged['reference']),
                             variant=str(merged['variant']),
                             inertia_fill=str(merged['inertia_fill']))
+
+
+def make_joint_feedforward_law(model: PlantModel, params: Mapping[str, Any]
+                               ) -> JointFeedforwardLaw:
+    """``joint_feedforward`` for the arm2dof model: params K (see :func:`joint_gain_matrix`),
+    reference."""
+    if not isinstance(model, Arm2DofPlant):
+        raise LawError(f"controller 'joint_feedforward' needs the arm2dof model, got "
+                       f"{getattr(model, 'name', model)!r}")
+    merged = _merge('joint_feedforward', JOINT_FEEDFORWARD_DEFAULTS, params)
+    return JointFeedforwardLaw(model.params, merged['K'], _reference(merged['reference']))
 
 
 def make_predictor_law(model: PlantModel, params: Mapping[str, Any]) -> PredictorLaw:

@@ -29,6 +29,8 @@ from typing import Any, Sequence
 import numpy as np
 
 from .errors import LmiError
+from .jensen_cli import (add_design_parser, add_formulation_options, jensen_max_delay, jensen_synth,
+                         spectral)
 
 #: Stability criterion of the nonlinear margin (``margin --sim``): over a run of
 #: ``SIM_DURATION`` s, max |q - q_r| over the last ``SIM_WINDOW`` s is below ``SIM_BOUND`` rad and
@@ -124,6 +126,7 @@ def add_parsers(subparsers: argparse._SubParsersAction) -> None:  # type: ignore
                    help='delay of the necessary-condition and max-margin probe, s (default 0.43, '
                    'the paper\'s d_ana)')
     m.add_argument('--no-margin', action='store_true', help='skip the max-margin probe')
+    add_formulation_options(m)
     s = sub.add_parser('synth', help='solve (9)-(13) at d; K = X Z^-1 and its certificate',
                        description='One solve at --d. --gains-out writes the gains file of the '
                        'lmi_nonminimal controller (model arm2dof, measurement_delay = d, matrices '
@@ -132,6 +135,8 @@ def add_parsers(subparsers: argparse._SubParsersAction) -> None:  # type: ignore
     _design_options(s)
     s.add_argument('--gains-out', metavar='FILE', help='write the gains file (YAML) here')
     s.add_argument('--overwrite', action='store_true', help='replace an existing gains file')
+    add_formulation_options(s)
+    add_design_parser(subparsers)
 
     g = subparsers.add_parser(
         'margin', help='exact delay margin of the linearised loop, and nonlinear by simulation',
@@ -184,6 +189,8 @@ def _D(args: argparse.Namespace) -> Any:
 
 
 def _max_delay(args: argparse.Namespace) -> int:
+    if args.formulation == 'jensen':
+        return jensen_max_delay(args)
     from .bahrami_lmi import max_delay, max_margin, necessary_conditions
     design = _design(args)
     if not args.tol > 0:
@@ -220,6 +227,8 @@ def _max_delay(args: argparse.Namespace) -> int:
 
 
 def _synth(args: argparse.Namespace) -> int:
+    if args.formulation == 'jensen':
+        return jensen_synth(args)
     from .bahrami_lmi import necessary_conditions, synthesize
     if not (math.isfinite(args.d) and args.d > 0):
         raise ArgumentProblem(f'--d must be a finite number > 0, got {args.d}')
@@ -471,13 +480,19 @@ _COMMANDS = {'max-delay': _max_delay, 'synth': _synth}
 
 def main(args: argparse.Namespace) -> int:
     """Run ``lmi <command>`` or ``margin`` from parsed arguments; returns the exit code."""
-    name = 'margin' if getattr(args, 'command', None) == 'margin' or \
-        not hasattr(args, 'lmi_command') else str(args.lmi_command)
-    run = _margin if name == 'margin' else _COMMANDS.get(name)
+    if getattr(args, 'command', None) == 'design':
+        name = 'design ' + str(args.design_command)
+        run = {'design spectral': spectral}.get(name)
+        label = name
+    else:
+        name = 'margin' if getattr(args, 'command', None) == 'margin' or \
+            not hasattr(args, 'lmi_command') else str(args.lmi_command)
+        run = _margin if name == 'margin' else _COMMANDS.get(name)
+        label = 'margin' if name == 'margin' else f'lmi {name}'
+
     if run is None:
         print(f'lmi: unknown command {name!r}; known: {", ".join(_COMMANDS)}', file=sys.stderr)
         return 2
-    label = 'margin' if name == 'margin' else f'lmi {name}'
     from delay_controller.errors import ControllerError
     try:
         return run(args)

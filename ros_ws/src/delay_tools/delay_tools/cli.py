@@ -20,7 +20,7 @@ def _run_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help='lockstep (deterministic, default) or realtime (wall-clock timer, ZOH, '
                    'watchdog)')
     p.add_argument('--controller', choices=('computed_torque', 'delay_based', 'pd',
-                                            'lmi_nonminimal', 'predictor'),
+                                            'lmi_nonminimal', 'predictor', 'joint_feedforward'),
                    help='control law (default from the scenario: computed_torque)')
     p.add_argument('--model', choices=('arm2dof', 'motor_joints'),
                    help='plant model (default from the scenario: arm2dof)')
@@ -85,7 +85,7 @@ def _sim_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument('--duration', type=float, help='simulated time, s')
     p.add_argument('--delay', type=float, help='measurement delay d, s')
     p.add_argument('--controller', choices=('computed_torque', 'delay_based', 'pd',
-                                            'lmi_nonminimal', 'predictor'),
+                                            'lmi_nonminimal', 'predictor', 'joint_feedforward'),
                    help='control law (default from the scenario)')
     p.add_argument('--model', choices=('arm2dof', 'motor_joints'), help='plant model')
     p.add_argument('--gains', help='gains file the law takes its gains from')
@@ -201,7 +201,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command in ('analyze', 'compare'):
         from .analyze_cli import main as analysis_main
         return analysis_main(args)
-    if args.command in ('lmi', 'margin'):
+    if args.command in ('lmi', 'margin', 'design'):
         from .bahrami_cli import main as bahrami_main
         return bahrami_main(args)
     if args.command == 'gomez':
