@@ -151,9 +151,11 @@ def add_parsers(subparsers: argparse._SubParsersAction) -> None:  # type: ignore
         f'bisection to '
         f'{SIM_TOL * 1e3:g} ms.',
         epilog='exit codes: 0 done, 1 failure, 2 bad arguments')
-    g.add_argument('--controller', choices=('computed_torque', 'lmi_nonminimal', 'predictor'),
+    g.add_argument('--controller', choices=('computed_torque', 'lmi_nonminimal', 'predictor',
+                                            'joint_feedforward'),
                    default='computed_torque', help='control law (default computed_torque)')
-    g.add_argument('--gains', metavar='FILE', help='gains file (lmi_nonminimal: K)')
+    g.add_argument('--gains', metavar='FILE',
+                   help='gains file (lmi_nonminimal, joint_feedforward: K)')
     g.add_argument('--set', action='append', default=[], metavar='KEY=VALUE',
                    help='law parameter, e.g. kp=16,16 (repeatable; comma-separated = per joint)')
     g.add_argument('--sim', action='store_true', help='also bisect the nonlinear margin d_sim')
@@ -398,14 +400,49 @@ def _linear_matrices(controller: str, params: dict[str, Any], gains: str | None
         B = np.vstack((np.zeros((m, m)), np.eye(m)))
         info.update(variant=variant, state='e = [pi~; v~]', K_shape=list(K.shape))
         return A, B @ K, info
+    if controller == 'joint_feedforward':
+        from delay_controller.nonminimal_law import JOINT_FEEDFORWARD_DEFAULTS, joint_gain_matrix
+        K_value = params.get('K', JOINT_FEEDFORWARD_DEFAULTS['K'])
+        if gains:
+            from delay_controller.gains import read_gains
+            gf = read_gains(gains, law='joint_feedforward', model='arm2dof')
+            if 'K' not in gf.matrices:
+                raise ArgumentProblem(f'{gains}: no matrix K')
+            K_value = np.asarray(gf.matrices['K'])
+            info['d_certified'] = gf.delay if gf.certificate.get('ok') else None
+            info['gains_design'] = dict(gf.design)
+            info['gains_sha256'] = gf.sha256
+        K = joint_gain_matrix(K_value, 2)
+        A = np.zeros((4, 4))
+        A[:2, 2:] = np.eye(2)
+        B = np.vstack((np.zeros((2, 2)), np.eye(2)))
+        info.update(state='e = [q~; q~\']', K=K.tolist())
+        return A, B @ K, info
     raise ArgumentProblem(f'unknown controller {controller!r}')
+
+
+def _frozen_margin(K: np.ndarray, *, samples: int = 16, tol: float = 1e-3) -> dict[str, Any]:
+    """Largest d with every frozen system (A0(t_i), B K, d) along q_r decaying (bisection)."""
+    from .gomez_lmi import bracket_and_bisect
+    from .jensen_lmi import bahrami_vertices
+    from .tracking_linearization import frozen_abscissa
+    t0 = time.perf_counter()
+    A0s = bahrami_vertices(samples)
+    if frozen_abscissa(A0s, K, 0.0) >= 0:
+        return {'d_frozen_linear': None, 'reason': 'a frozen system is unstable even at d = 0',
+                'samples': samples, 'seconds': time.perf_counter() - t0}
+    lo, hi, capped = bracket_and_bisect(lambda d: frozen_abscissa(A0s, K, d) < 0, start=0.1,
+                                        cap=5.0, tol=tol, floor=tol)
+    return {'d_frozen_linear': lo, 'd_frozen_unstable': None if capped else hi,
+            'samples': samples, 'tol': tol, 'seconds': time.perf_counter() - t0}
 
 
 def _margin(args: argparse.Namespace) -> int:
     from .delay_margin import computed_torque_margin, exact_delay_margin
     params = _parse_sets(args.set)
-    if args.gains and args.controller != 'lmi_nonminimal':
-        raise ArgumentProblem('--gains is only used with --controller lmi_nonminimal')
+    if args.gains and args.controller not in ('lmi_nonminimal', 'joint_feedforward'):
+        raise ArgumentProblem('--gains is only used with --controller lmi_nonminimal or '
+                              'joint_feedforward')
     t0 = time.perf_counter()
     A, BK, info = _linear_matrices(args.controller, params, args.gains)
     d_lin = exact_delay_margin(A, BK)
@@ -414,6 +451,12 @@ def _margin(args: argparse.Namespace) -> int:
         'controller': args.controller, 'params': params, 'd_exact_linear': d_lin,
         'd_exact_linear_spectral': d_spec, 'linear_seconds': time.perf_counter() - t0, **info,
     }
+    if args.controller == 'joint_feedforward':
+        frozen = _frozen_margin(np.asarray(info['K']))
+        out['d_frozen_linear'] = frozen['d_frozen_linear']
+        out['frozen'] = {**frozen, 'reading': 'largest d with every frozen linearisation along '
+                         'q_r (A0(t_i) + B K e^{-s d}) decaying; d_exact_linear ignores A0\'s '
+                         'gravity/inertia terms (double integrator)'}
     if args.controller in ('computed_torque', 'predictor'):
         out['d_closed_form'] = min(computed_torque_margin(p, d)
                                    for p, d in zip(info['kp'], info['kd']))
@@ -426,10 +469,19 @@ def _margin(args: argparse.Namespace) -> int:
         if not (args.duration > 2 * SIM_WINDOW):
             raise ArgumentProblem(f'--duration must be > {2 * SIM_WINDOW:g} s')
         from delay_controller.errors import GainsFileError, LawError
+        if args.gains:
+            # the bisection runs the file's K at every delay it tries: hand K over as a
+            # parameter (the law refuses a gains file designed for another delay, by design)
+            from delay_controller.gains import read_gains
+            K_file = np.asarray(read_gains(args.gains, law=args.controller,
+                                           model='arm2dof').matrices['K'])
+            sim_params['K'] = K_file.tolist()
+            if args.controller == 'lmi_nonminimal':
+                sim_params.setdefault('variant', 'planar' if K_file.shape[0] == 6 else '3d')
         try:
             sim = _sim_margin(args.controller, sim_params, d_guess=d_lin if args.controller !=
                               'predictor' else 0.5, duration=args.duration, rate=args.rate,
-                              d_max=args.d_max, tol=args.tol, gains=args.gains)
+                              d_max=args.d_max, tol=args.tol, gains=None)
         except (LawError, GainsFileError) as exc:
             print(f'margin --sim: {exc} (is {args.controller!r} registered in '
                   f'delay_controller.factory.LAW_FACTORIES?)', file=sys.stderr)
