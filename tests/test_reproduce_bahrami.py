@@ -34,6 +34,20 @@ def test_reproduce_bahrami_analytic_numbers(tmp_path: Path) -> None:
     assert std['d_exact_linear'] == pytest.approx(0.647409 / 4, rel=1e-5)
     assert std['d_sim'] == pytest.approx(0.16, abs=0.006)
     assert std['wn_for_paper_limit'] == pytest.approx(4.316, abs=1e-3)
+    # The corrected LMI (Jensen, polytope of the linearisation along q_r) certifies 0.153 s,
+    # not 0.43 s; its K at 0.15 s: certified <= frozen-time margin <= nonlinear margin.
+    jensen = res['corrected']['jensen']
+    assert jensen['d_max'] == pytest.approx(0.153, abs=2e-3)
+    assert jensen['feasible_at_0.43'] is False
+    assert jensen['certificate_dense_ok'] is True
+    assert 0.15 < jensen['d_frozen_linear_of_K'] == pytest.approx(0.19, abs=0.01)
+    assert jensen['d_sim_of_K'] == pytest.approx(0.225, abs=0.011)
+    assert jensen['d_frozen_linear_of_K'] < jensen['d_sim_of_K']
+    # No per-joint PD makes every frozen linearisation decay at 0.43 s (local optimum +0.81),
+    # and the best one found does not track the arm.
+    spectral = res['corrected']['spectral_at_0.43']
+    assert spectral['worst_abscissa'] > 0.5 and spectral['decays'] is False
+    assert spectral['sim_tracks'] is False
 
 
 def test_margin_map_over_wn_and_zeta_locates_the_papers_standard_limit() -> None:

@@ -25,6 +25,13 @@ REPAIRED = {'beta1': 1.7, 'beta2': 0.01, 'delta1': 1.0, 'delta2': 1.0, 'h': 10.0
 RATE_HZ = 200.0     # the d = 0.43 s runs (the predictor integrates 86 steps per tick)
 DURATION = 10.0
 SPOT_CHECK = (0.155, 0.175)   #: s: just inside / outside the simulated d_sim = 0.160 s
+#: The corrected LMI (jensen_lmi): samples of A0(t) per period and the delay its K is made for
+#: (a round value just below its d_max = 0.153 s, so the certificate also holds between samples).
+JENSEN_SAMPLES = 12
+JENSEN_DESIGN_D = 0.15
+#: The spectral design at the paper's d = 0.43 s: samples and Nelder-Mead iterations per start.
+SPECTRAL_SAMPLES = 8
+SPECTRAL_ITER = 60
 
 
 def analytic_results(out_dir: Path) -> dict[str, Any]:
@@ -76,6 +83,63 @@ def analytic_results(out_dir: Path) -> dict[str, Any]:
                                 'd_exact_linear': ct_exact, 'd_sim': ct_sim.get('d_sim'),
                                 'wn_for_paper_limit': 0.647409 / PAPER['standard_limit']},
     }
+
+
+def corrected_results(out_dir: Path) -> dict[str, Any]:
+    """The corrected designs for law joint_feedforward: the Jensen LMI (d_max, a K at 0.15 s and
+    its linear, frozen and nonlinear margins; infeasible at 0.43 s) and the spectral design at
+    0.43 s (does any per-joint PD make every frozen linearisation decay?)."""
+    from delay_controller.gains import write_gains
+    from delay_plant.arm2dof import JOINT_NAMES
+
+    from .bahrami_cli import _frozen_margin, _linear_matrices, _sim_margin, tracks
+    from .delay_margin import exact_delay_margin
+    from .jensen_lmi import JensenLmi, bahrami_vertices, certificate, max_delay
+    from .scenario import Scenario
+    from .simulator import simulate
+    from .tracking_linearization import open_loop_growth, spectral_design
+
+    vertices = bahrami_vertices(JENSEN_SAMPLES)
+    lmi = JensenLmi(vertices)
+    md = max_delay(lmi, tol=1e-3)
+    design = lmi.solve(JENSEN_DESIGN_D)
+    at_paper = lmi.solve(PAPER['d_ana'])
+    jensen: dict[str, Any] = {
+        'samples': JENSEN_SAMPLES, 'd_max': md.d_max, 'solves': md.solves,
+        'seconds': md.seconds, 'open_loop_growth': open_loop_growth(vertices),
+        'feasible_at_0.43': bool(at_paper.feasible), 'margin_at_0.43': at_paper.margin,
+        'design_d': JENSEN_DESIGN_D, 'feasible_at_design_d': bool(design.feasible),
+    }
+    if design.feasible and design.K is not None:
+        K = design.K
+        dense = certificate(design, bahrami_vertices(4 * JENSEN_SAMPLES))
+        gains = out_dir / f'jensen_d{JENSEN_DESIGN_D:g}.yaml'
+        write_gains(gains, law='joint_feedforward', model='arm2dof', joint_names=JOINT_NAMES,
+                    delay=JENSEN_DESIGN_D, measurement_delay=JENSEN_DESIGN_D,
+                    design={'formulation': 'jensen', 'samples': JENSEN_SAMPLES},
+                    matrices={'K': K}, scalars={'margin': float(design.margin or 0.0),
+                                                'lmi_dense_phi_max': dense['phi_max']},
+                    solver={'name': 'CLARABEL', 'status': design.status,
+                            'seconds': design.seconds},
+                    certificate={'lmi_vertices_phi_max': certificate(design, vertices)['phi_max'],
+                                 'ok': True}, overwrite=True)
+        A, BK, _ = _linear_matrices('joint_feedforward', {'K': K.tolist()}, None)
+        sim = _sim_margin('joint_feedforward', {'K': K.tolist()}, d_guess=JENSEN_DESIGN_D,
+                          duration=DURATION, rate=RATE_HZ, d_max=1.0, tol=5e-3, gains=None)
+        jensen.update(K=K.tolist(), gains_file=str(gains), certificate_dense_ok=dense['ok'],
+                      d_exact_linear_of_K=exact_delay_margin(A, BK),
+                      d_frozen_linear_of_K=_frozen_margin(K)['d_frozen_linear'],
+                      d_sim_of_K=sim.get('d_sim'))
+    spec = spectral_design(bahrami_vertices(SPECTRAL_SAMPLES), PAPER['d_ana'],
+                           max_iter=SPECTRAL_ITER)
+    run = simulate(Scenario(controller='joint_feedforward', controller_params={
+        'K': spec.K.tolist()}, delay=PAPER['d_ana'], duration=DURATION, rate_hz=RATE_HZ))
+    ok, peak = tracks(run)
+    spectral = {'d': PAPER['d_ana'], 'samples': SPECTRAL_SAMPLES, 'kp': spec.kp.tolist(),
+                'kd': spec.kd.tolist(), 'worst_abscissa': spec.worst_abscissa,
+                'decays': spec.decays, 'seconds': spec.seconds, 'sim_tracks': ok,
+                'sim_peak_last_window': peak}
+    return {'jensen': jensen, 'spectral_at_0.43': spectral}
 
 
 def _run(name: str, scenario: Any, out_dir: Path, overwrite: bool) -> dict[str, Any]:
@@ -196,6 +260,20 @@ def format_table(res: dict[str, Any]) -> str:
         f"exact linear {f(s['d_exact_linear'])} (kp 16, kd 8; 0.15 s needs wn = "
         f"{s['wn_for_paper_limit']:.2f})",
     ]
+    c = res.get('corrected')
+    if c:
+        j, sp = c['jensen'], c['spectral_at_0.43']
+        lines += [
+            f"corrected LMI (Jensen + descriptor, polytope of A0(t) along q_r, law "
+            f"joint_feedforward): d_max {f(j['d_max'])}; feasible at 0.43 s: "
+            f"{j['feasible_at_0.43']}",
+            f"  its K at d = {j['design_d']:g} s: exact linear (double integrator) "
+            f"{f(j.get('d_exact_linear_of_K'))}, frozen along q_r "
+            f"{f(j.get('d_frozen_linear_of_K'))}, nonlinear d_sim {f(j.get('d_sim_of_K'), 'none')}",
+            f"spectral PD design at 0.43 s: worst frozen abscissa {sp['worst_abscissa']:+.3f} 1/s "
+            f"(kp {np.round(sp['kp'], 2).tolist()}, kd {np.round(sp['kd'], 2).tolist()}); "
+            f"nonlinear run tracks: {sp['sim_tracks']} (peak {sp['sim_peak_last_window']:.3g} rad)",
+        ]
     exp = res.get('experiment')
     if exp:
         lines.append(f"{'run':<28}{'rms e1':>10}{'rms e2':>10}{'max e1':>10}{'max e2':>10}"
@@ -218,6 +296,7 @@ def reproduce_main(args: Any) -> int:
     out_dir = Path(args.out)
     try:
         res = analytic_results(out_dir)
+        res['corrected'] = corrected_results(out_dir)
         if not args.no_experiment:
             res['experiment'] = experiment(out_dir, res['repaired_set']['gains_file'],
                                            overwrite=args.overwrite)
