@@ -216,3 +216,15 @@ def test_cli_design_spectral(tmp_path: Path) -> None:
     assert out['decays'] and out['worst_abscissa'] < 0 and gains.exists()
     code, _ = _cli('design', 'spectral', '--d', '-1', '--json')
     assert code == 2
+
+
+def test_cli_jensen_max_delay_json_contract() -> None:
+    code, out = _cli('lmi', 'max-delay', '--formulation', 'jensen', '--samples', '6', '--json')
+    assert code == 0, out
+    for key in ('d_max', 'feasible', 'solver', 'status', 'solves', 'seconds'):
+        assert key in out
+    assert out['feasible'] is True and out['solver'] == 'CLARABEL'
+    assert 0.14 < out['d_max'] < 0.17          # 6 samples: a slightly smaller polytope
+    assert np.asarray(out['K']).shape == (2, 4)
+    code, _ = _cli('lmi', 'max-delay', '--formulation', 'jensen', '--samples', '0', '--json')
+    assert code == 2

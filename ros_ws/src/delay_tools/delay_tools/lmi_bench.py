@@ -1,6 +1,9 @@
 """``python -m delay_tools.lmi_bench``: time of one SDP solve and of the whole max-delay
 bisection, per model variant (planar, 3-D) and solver (Clarabel, SCS), medians of repeats.
 
+``--formulations paper,jensen`` adds the corrected LMI (``jensen_lmi``, variant ``polytopeN``:
+N samples of A0(t); one solve at d = 0.15 s, the bisection to 1 ms).
+
 A benchmark, not a test: targets (issue 3) planar bisection <= 5 s, 3-D <= 60 s.
 """
 
@@ -14,6 +17,8 @@ import time
 from typing import Sequence
 
 from .bahrami_lmi import max_delay, synthesize
+from .jensen_lmi import JensenLmi, bahrami_vertices
+from .jensen_lmi import max_delay as jensen_max_delay
 
 #: The repaired parameter set whose d_max is pinned in the tests.
 REPAIRED = {'beta1': 1.7, 'beta2': 0.01, 'delta1': 1.0, 'delta2': 1.0, 'h': 10.0}
@@ -24,10 +29,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--repeats', type=int, default=3)
     parser.add_argument('--solvers', default='CLARABEL,SCS')
     parser.add_argument('--variants', default='planar,3d')
+    parser.add_argument('--formulations', default='paper',
+                        help='comma-separated: paper (LMIs (9)-(13), repaired set), jensen')
+    parser.add_argument('--samples', type=int, default=12, help='jensen: samples of A0(t)')
     parser.add_argument('--json', action='store_true')
     args = parser.parse_args(argv)
     rows = []
+    formulations = args.formulations.split(',')
     for solver in args.solvers.split(','):
+        if 'jensen' in formulations:
+            rows.append(_jensen_row(solver, args.samples, args.repeats))
+        if 'paper' not in formulations:
+            continue
         for variant in args.variants.split(','):
             solve, bisect, d_max = [], [], None
             for _ in range(args.repeats):
@@ -55,6 +68,26 @@ def main(argv: Sequence[str] | None = None) -> int:
                   f"{r['bisection_seconds_median']:>15.2f}{r['solves_per_bisection']:>8}"
                   f"{(r['d_max'] or float('nan')):>11.4f}")
     return 0
+
+
+def _jensen_row(solver: str, samples: int, repeats: int) -> dict:
+    solve, bisect, d_max, solves = [], [], None, 0
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        lmi = JensenLmi(bahrami_vertices(samples), solver=solver)
+        lmi.solve(0.15)
+        solve.append(time.perf_counter() - t0)          # includes building the problem
+        t0 = time.perf_counter()
+        result = jensen_max_delay(lmi, tol=1e-3)
+        bisect.append(time.perf_counter() - t0)
+        d_max, solves = result.d_max, result.solves
+    row = {'solver': solver, 'variant': f'polytope{samples}', 'formulation': 'jensen',
+           'd_max': d_max, 'solve_seconds_median': statistics.median(solve),
+           'bisection_seconds_median': statistics.median(bisect), 'solves_per_bisection': solves}
+    print(f'lmi_bench: {solver} jensen polytope{samples}: build + one solve '
+          f'{row["solve_seconds_median"]:.2f} s, bisection {row["bisection_seconds_median"]:.2f} s'
+          f' ({solves} solves), d_max {d_max}', file=sys.stderr)
+    return row
 
 
 if __name__ == '__main__':
