@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from delay_controller.errors import LawError
+from delay_controller.errors import GainsFileError, LawError
 from delay_controller.factory import make_law
 from delay_controller.laws import Measurement
 from delay_controller.nonminimal_law import joint_gain_matrix
@@ -23,6 +23,7 @@ from delay_controller.reference import bahrami_reference
 from delay_plant import arm2dof
 from delay_plant.models import make_model
 from delay_tools.delay_margin import exact_delay_margin
+from delay_tools.errors import LmiError
 from delay_tools.jensen_lmi import (JensenLmi, JensenLmiError, bahrami_vertices, certificate,
                                     max_delay)
 from delay_tools.scenario import Scenario
@@ -77,18 +78,20 @@ def test_joint_gain_matrix_forms_and_errors() -> None:
 
 # -------------------------------------------------------------------- the linearisation
 
-def test_linearisation_predicts_the_nonlinear_error_of_the_law() -> None:
-    """A small initial error through the offline simulator (d = 0, 1 kHz) against the linear
-    time-varying model e' = (A0(t) + B K) e integrated with the same step.  The run started on
-    the reference is subtracted: it holds the small error the zero-order hold of the
-    feedforward causes, which is not part of the linearisation."""
+@pytest.mark.parametrize('delay', [0.0, 0.05])
+def test_linearisation_predicts_the_nonlinear_error_of_the_law(delay: float) -> None:
+    """A small initial error through the offline simulator (1 kHz) against the linear
+    time-varying model e' = A0(t) e + B K e(t - d) integrated with the same step (the law sees
+    e at the stamp max(t - d, 0), as the relay releases it).  The run started on the reference
+    is subtracted: it holds the small error the zero-order hold of the feedforward causes,
+    which is not part of the linearisation."""
     K = pd_gain([16.0, 16.0], [8.0, 8.0])
     e0 = np.array([1e-4, -2e-4, 0.0, 1e-4])
     ref0 = bahrami_reference(0.0)
 
     def run(offset: np.ndarray) -> np.ndarray:
         sim = simulate(Scenario(controller='joint_feedforward',
-                                controller_params={'K': K.tolist()}, duration=1.0, delay=0.0,
+                                controller_params={'K': K.tolist()}, duration=1.0, delay=delay,
                                 rate_hz=1000.0,
                                 initial_position=(ref0.position + offset[:2]).tolist(),
                                 initial_velocity=(ref0.velocity + offset[2:]).tolist()))
@@ -98,10 +101,11 @@ def test_linearisation_predicts_the_nonlinear_error_of_the_law() -> None:
     dt, e = 1e-3, e0.copy()
     BK = input_matrix(2) @ K
     linear = [e.copy()]
+    lag = int(round(delay / dt))
     for k in range(1000):
         def f(t: float, x: np.ndarray) -> np.ndarray:
             return error_dynamics_matrix(PARAMS, bahrami_reference, t) @ x + BK @ e_held
-        e_held = e.copy()                                   # the law's ZOH over one tick
+        e_held = linear[max(k - lag, 0)]                    # delayed, held over one tick
         t = k * dt
         k1 = f(t, e)
         k2 = f(t + dt / 2, e + dt / 2 * k1)
@@ -165,8 +169,14 @@ def test_jensen_errors_name_the_argument() -> None:
         JensenLmi(np.zeros((3, 3)))
     with pytest.raises(JensenLmiError, match='d must be'):
         JensenLmi(DOUBLE_INTEGRATOR).solve(-1.0)
-    with pytest.raises(JensenLmiError, match='solver'):
+    with pytest.raises(LmiError, match='solver'):
         JensenLmi(DOUBLE_INTEGRATOR, solver='NOPE')
+    with pytest.raises(ValueError, match='A0s'):
+        frozen_abscissa(np.zeros((0, 4, 4)), pd_gain([1, 1], [1, 1]), 0.1)
+    with pytest.raises(ValueError, match='kp and kd'):
+        pd_gain([1.0, -1.0], [1.0, 1.0])
+    with pytest.raises(LawError, match='K must be'):
+        joint_gain_matrix([['a', 'b']], 2)
 
 
 # ----------------------------------------------------------------- the spectral design
@@ -199,7 +209,7 @@ def test_cli_jensen_synth_writes_gains_the_law_tracks_with(tmp_path: Path) -> No
                             duration=10.0, rate_hz=200.0))
     assert np.abs(sim.tracking_error[sim.stamp_ns >= 8_000_000_000]).max() < 0.02
     # the certificate is for d = 0.12: a run at another delay refuses the file
-    with pytest.raises(Exception, match='measurement_delay'):
+    with pytest.raises(GainsFileError, match='measurement_delay'):
         simulate(Scenario(controller='joint_feedforward', gains_file=str(gains), delay=0.2,
                           duration=1.0, rate_hz=200.0))
     code, out = _cli('lmi', 'synth', '--formulation', 'jensen', '--d', '0.4', '--samples', '8',

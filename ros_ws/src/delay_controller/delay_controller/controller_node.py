@@ -52,8 +52,9 @@ LAW_PARAMETER_DOCS: dict[str, tuple[str, str]] = {
     'trajectory_v_max': ('list', 'trapezoid: cruise speed, rad/s'),
     'trajectory_a_max': ('list', 'trapezoid: acceleration, rad/s^2'),
     'trajectory_t_start': ('float', 'trapezoid: start time of the motion, s'),
-    'K': ('list', 'lmi_nonminimal: gain K (m x 2m row-major, or [kp, kd]); joint_feedforward: '
-                  'gain K (n x 2n row-major, [kp, kd] or [kp_1..kp_n, kd_1..kd_n]); u = K e'),
+    'K': ('list', 'lmi_nonminimal: gain K (m x 2m row-major, or [-kp, -kd]); joint_feedforward: '
+                  'gain K (n x 2n row-major, [-kp, -kd] or [-kp_1..-kp_n, -kd_1..-kd_n]); '
+                  'u = K e, so a stabilising K is negative'),
     'variant': ('str', "lmi_nonminimal: non-minimal model variant, '3d' or 'planar'"),
     'inertia_fill': ('str', "lmi_nonminimal: link inertia tensors, 'isotropic' or 'zz'"),
     'delay': ('float', 'predictor: the measurement delay it predicts over, s (< 0: from stamps)'),

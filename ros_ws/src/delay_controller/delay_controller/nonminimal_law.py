@@ -189,8 +189,11 @@ def joint_gain_matrix(value: Any, n: int) -> FloatArray:
     """K of shape (n, 2n) (u = K e_q, as :func:`gain_matrix`: a stabilising K is "negative") from
     a flat row-major list (2 n^2 numbers), a nested list, two numbers [a, b] (K = [a I, b I],
     e.g. [-16, -8]: a PD) or 2n numbers [a_1..a_n, b_1..b_n] (K = [diag(a), diag(b)])."""
-    arr = np.asarray(value, dtype=np.float64)
-    if arr.size == 2:
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise LawError(f'K must be a numeric matrix or list, got {value!r}') from None
+    if arr.ndim == 1 and arr.size == 2:
         arr = np.hstack((arr.flat[0] * np.eye(n), arr.flat[1] * np.eye(n)))
     elif arr.ndim == 1 and arr.size == 2 * n and n != 1:
         arr = np.hstack((np.diag(arr[:n]), np.diag(arr[n:])))

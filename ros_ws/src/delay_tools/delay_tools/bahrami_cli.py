@@ -409,14 +409,19 @@ def _linear_matrices(controller: str, params: dict[str, Any], gains: str | None
             if 'K' not in gf.matrices:
                 raise ArgumentProblem(f'{gains}: no matrix K')
             K_value = np.asarray(gf.matrices['K'])
-            info['d_certified'] = gf.delay if gf.certificate.get('ok') else None
+            if gf.design.get('formulation') == 'jensen':
+                info['d_certified'] = gf.delay if gf.certificate.get('ok') else None
+            else:
+                info['d_design'] = gf.delay      # spectral: a frozen-time design, no certificate
             info['gains_design'] = dict(gf.design)
             info['gains_sha256'] = gf.sha256
         K = joint_gain_matrix(K_value, 2)
         A = np.zeros((4, 4))
         A[:2, 2:] = np.eye(2)
         B = np.vstack((np.zeros((2, 2)), np.eye(2)))
-        info.update(state='e = [q~; q~\']', K=K.tolist())
+        info.update(state='e = [q~; q~\']', K=K.tolist(),
+                    d_exact_linear_model='double integrator: the A0(t) terms along q_r are '
+                    'ignored; d_frozen_linear includes them')
         return A, B @ K, info
     raise ArgumentProblem(f'unknown controller {controller!r}')
 
@@ -473,13 +478,21 @@ def _margin(args: argparse.Namespace) -> int:
             # the bisection runs the file's K at every delay it tries: hand K over as a
             # parameter (the law refuses a gains file designed for another delay, by design)
             from delay_controller.gains import read_gains
-            K_file = np.asarray(read_gains(args.gains, law=args.controller,
-                                           model='arm2dof').matrices['K'])
-            sim_params['K'] = K_file.tolist()
+            gf = read_gains(args.gains, law=args.controller, model='arm2dof')
+            K_file = np.asarray(gf.matrices['K'])
+            taken = {'K': K_file.tolist()}
             if args.controller == 'lmi_nonminimal':
-                sim_params.setdefault('variant', 'planar' if K_file.shape[0] == 6 else '3d')
+                taken['variant'] = 'planar' if K_file.shape[0] == 6 else '3d'
+                if 'inertia_fill' in gf.design:
+                    taken['inertia_fill'] = str(gf.design['inertia_fill'])
+            clash = sorted(set(taken) & set(sim_params))
+            if clash:
+                raise ArgumentProblem(f'--set {", ".join(clash)} conflicts with --gains '
+                                      f'{args.gains}: set one of them')
+            sim_params.update(taken)
         try:
-            sim = _sim_margin(args.controller, sim_params, d_guess=d_lin if args.controller !=
+            guess = out.get('d_frozen_linear') or d_lin
+            sim = _sim_margin(args.controller, sim_params, d_guess=guess if args.controller !=
                               'predictor' else 0.5, duration=args.duration, rate=args.rate,
                               d_max=args.d_max, tol=args.tol, gains=None)
         except (LawError, GainsFileError) as exc:

@@ -91,8 +91,8 @@ def jensen_max_delay(args: argparse.Namespace) -> int:
         'law': 'joint_feedforward', 'samples': samples, 'tol': args.tol,
         'd_infeasible': res.d_infeasible, 'capped': res.capped,
     }
+    out['margin'] = res.best.margin if res.best is not None else None
     if res.best is not None:
-        out['margin'] = res.best.margin
         out['eps_descriptor'] = res.best.eps_descriptor
         out['K'] = res.best.K.tolist() if res.best.K is not None else None
         out['certificate_dense'] = certificate(res.best, bahrami_vertices(DENSE_FACTOR * samples))
@@ -125,6 +125,10 @@ def jensen_synth(args: argparse.Namespace) -> int:
     frozen = frozen_abscissa(bahrami_vertices(DENSE_FACTOR * samples), res.K, args.d)
     out.update(K=res.K.tolist(), certificate=vertices, certificate_dense=dense,
                frozen_abscissa_dense=frozen)
+    if not dense['ok'] or not frozen < 0:
+        out['warning'] = (f'certified at the {samples} vertices, but not on the {DENSE_FACTOR}x '
+                          'denser check grid: design at a slightly smaller d')
+        print(f'lmi synth: warning: {out["warning"]}', file=sys.stderr)
     if args.gains_out:
         from delay_controller.errors import GainsFileError
         cert = {'lmi_vertices_phi_max': vertices['phi_max'],
@@ -165,7 +169,10 @@ def spectral(args: argparse.Namespace) -> int:
         'samples': samples, 'evaluations': res.evaluations, 'seconds': res.seconds,
         'law': 'joint_feedforward',
     }
-    if args.gains_out:
+    if args.gains_out and not out['decays']:
+        out['gains_file'] = None
+        out['gains_error'] = 'not written: a frozen system does not decay at this d'
+    elif args.gains_out:
         from delay_controller.errors import GainsFileError
         try:
             out.update(_write(args.gains_out, K=res.K, d=args.d,

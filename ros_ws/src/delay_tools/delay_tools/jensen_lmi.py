@@ -31,7 +31,12 @@ Phi_i <= -t I, Pb, Sb, Rb >= t I, normalised by Pb, Sb, Rb <= I and ||Q|| <= 1):
 The descriptor scalar eps is searched on a grid (the problem is an LMI for fixed eps only).
 
 What the certificate covers (and what not): exponential stability of the *linearised* error
-system for every A0(t) in the polytope spanned by the samples.  Between samples the curve A0(t)
+system for every A0(t) in the polytope spanned by the samples, however fast A0 varies inside it
+(V, Q, Y and eps are common to the vertices and Phi is affine in A), for a *constant* delay d
+(the S-term of V needs d' = 0).  The sampled loop the nodes run holds each command for one tick
+T, so its effective delay is a sawtooth in [d, d + T] (T = 5 ms at 200 Hz); the certificate does
+not cover that variation (the time-varying-delay form, without S, would), which is one more
+reason to use a K designed a little below d_max.  Between samples the curve A0(t)
 may leave the hull; :func:`certificate` therefore re-evaluates Phi(A0(t)) with the solved
 variables on a 4x denser grid (a numerical check, not a proof).  Nonlinear terms (second order
 in e) are not covered: the nonlinear margin is measured by simulation (``margin --sim``).
@@ -48,6 +53,7 @@ import cvxpy as cp
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .errors import LmiError
 from .tracking_linearization import input_matrix
 
 FloatArray = NDArray[np.float64]
@@ -116,7 +122,7 @@ class JensenLmi:
                  eps_margin: float = DEFAULT_EPS_MARGIN) -> None:
         self.A0s = _check_vertices(A0s)
         if solver not in cp.installed_solvers():
-            raise JensenLmiError(f'solver {solver!r} is not installed '
+            raise LmiError(f'solver {solver!r} is not installed '
                                  f'(installed: {cp.installed_solvers()})')
         if not (math.isfinite(eps_margin) and eps_margin >= 0):
             raise JensenLmiError(f'eps_margin must be finite and >= 0, got {eps_margin}')
@@ -222,6 +228,9 @@ def certificate(result: JensenResult, A_check: ArrayLike) -> dict[str, float | b
         raise JensenLmiError('no solution to check (the LMI was not solved to optimality)')
     A_arr = _check_vertices(A_check)
     v = result.values
+    if A_arr.shape[1] != v['Q'].shape[0]:
+        raise JensenLmiError(f'A_check has state dimension {A_arr.shape[1]}, the solution '
+                             f'{v["Q"].shape[0]}')
     phi_max = max(float(np.linalg.eigvalsh(phi_matrix(A, v, result.d, result.eps_descriptor)
                                            ).max()) for A in A_arr)
     mins = {name: float(np.linalg.eigvalsh(0.5 * (v[name] + v[name].T)).min())

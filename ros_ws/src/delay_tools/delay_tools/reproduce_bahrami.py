@@ -122,7 +122,8 @@ def corrected_results(out_dir: Path) -> dict[str, Any]:
                     solver={'name': 'CLARABEL', 'status': design.status,
                             'seconds': design.seconds},
                     certificate={'lmi_vertices_phi_max': certificate(design, vertices)['phi_max'],
-                                 'ok': True}, overwrite=True)
+                                 'ok': bool(certificate(design, vertices)['ok'])},
+                    overwrite=True)
         A, BK, _ = _linear_matrices('joint_feedforward', {'K': K.tolist()}, None)
         sim = _sim_margin('joint_feedforward', {'K': K.tolist()}, d_guess=JENSEN_DESIGN_D,
                           duration=DURATION, rate=RATE_HZ, d_max=1.0, tol=5e-3, gains=None)

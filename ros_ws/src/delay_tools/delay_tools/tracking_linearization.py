@@ -88,9 +88,20 @@ def error_dynamics_matrices(params: arm2dof.Arm2DofParams, reference: ReferenceF
     return np.stack([error_dynamics_matrix(params, reference, float(t)) for t in ts])
 
 
+def _stack(A0s: ArrayLike) -> FloatArray:
+    arr = np.asarray(A0s, dtype=np.float64)
+    if arr.ndim == 2:
+        arr = arr[None]
+    if arr.ndim != 3 or arr.shape[0] == 0 or arr.shape[1] != arr.shape[2] or arr.shape[1] % 2:
+        raise ValueError(f'A0s must have shape (N, 2n, 2n) with N >= 1, got {arr.shape}')
+    if not np.all(np.isfinite(arr)):
+        raise ValueError('A0s must be finite')
+    return arr
+
+
 def open_loop_growth(A0s: ArrayLike) -> float:
     """max over i of the largest real part of eig(A0(t_i)), 1/s (> 0: unstable without feedback)."""
-    return float(max(np.linalg.eigvals(A).real.max() for A in np.asarray(A0s)))
+    return float(max(np.linalg.eigvals(A).real.max() for A in _stack(A0s)))
 
 
 def pd_gain(kp: ArrayLike, kd: ArrayLike) -> FloatArray:
@@ -100,6 +111,9 @@ def pd_gain(kp: ArrayLike, kd: ArrayLike) -> FloatArray:
     if kp_arr.shape != kd_arr.shape or kp_arr.ndim != 1:
         raise ValueError(f'kp and kd must be vectors of one length, got {kp_arr.shape}, '
                          f'{kd_arr.shape}')
+    if np.any(~(kp_arr > 0)) or np.any(~(kd_arr > 0)) or not np.all(np.isfinite(kp_arr + kd_arr)):
+        raise ValueError(f'kp and kd must be finite and > 0, got {kp_arr.tolist()}, '
+                         f'{kd_arr.tolist()}')
     return -np.hstack((np.diag(kp_arr), np.diag(kd_arr)))
 
 
@@ -108,7 +122,7 @@ def frozen_abscissa(A0s: ArrayLike, K: ArrayLike, d: float) -> float:
     if not (math.isfinite(d) and d >= 0):
         raise ValueError(f'd must be finite and >= 0, got {d}')
     K_arr = np.asarray(K, dtype=np.float64)
-    A0_arr = np.asarray(A0s, dtype=np.float64)
+    A0_arr = _stack(A0s)
     n = A0_arr.shape[-1] // 2
     if K_arr.shape != (n, 2 * n):
         raise ValueError(f'K must have shape ({n}, {2 * n}), got {K_arr.shape}')
@@ -151,7 +165,7 @@ def spectral_design(A0s: ArrayLike, d: float, *,
     The search runs on log-gains (so they stay positive) with Nelder-Mead from each start
     [kp_1..kp_n, kd_1..kd_n] and keeps the best; a local optimum, reported as such.
     """
-    A0_arr = np.asarray(A0s, dtype=np.float64)
+    A0_arr = _stack(A0s)
     n = A0_arr.shape[-1] // 2
     t0 = time.perf_counter()
     count = 0
