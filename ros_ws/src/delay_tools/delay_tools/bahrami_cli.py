@@ -126,6 +126,10 @@ def add_parsers(subparsers: argparse._SubParsersAction) -> None:  # type: ignore
                    help='delay of the necessary-condition and max-margin probe, s (default 0.43, '
                    'the paper\'s d_ana)')
     m.add_argument('--no-margin', action='store_true', help='skip the max-margin probe')
+    m.add_argument('--d-lo', type=float, default=1e-4,
+                   help='paper: lower end of the bisection, s (default 1e-4; with SCS use e.g. '
+                   '0.05: at 1e-4 s SCS ends optimal_inaccurate and its point fails the numpy '
+                   'certificate)')
     add_formulation_options(m)
     s = sub.add_parser('synth', help='solve (9)-(13) at d; K = X Z^-1 and its certificate',
                        description='One solve at --d. --gains-out writes the gains file of the '
@@ -197,8 +201,10 @@ def _max_delay(args: argparse.Namespace) -> int:
     design = _design(args)
     if not args.tol > 0:
         raise ArgumentProblem(f'--tol must be > 0, got {args.tol}')
+    if not (math.isfinite(args.d_lo) and args.d_lo > 0):
+        raise ArgumentProblem(f'--d-lo must be a finite number > 0, got {args.d_lo}')
     res = max_delay(_D(args), **design, tol=args.tol, solver=args.solver,
-                    structure=args.structure)
+                    structure=args.structure, d_lo=args.d_lo)
     nc = necessary_conditions(args.probe_d, beta1=args.beta1, beta2=args.beta2, h=args.h)
     if res.best is not None:
         status = res.best.status

@@ -32,6 +32,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--formulations', default='paper',
                         help='comma-separated: paper (LMIs (9)-(13), repaired set), jensen')
     parser.add_argument('--samples', type=int, default=12, help='jensen: samples of A0(t)')
+    parser.add_argument('--d-lo', type=float, default=1e-4,
+                        help='paper: lower end of the bisection, s (default 1e-4; SCS does not '
+                        'reach a certified point at 1e-4 s, use e.g. 0.05)')
     parser.add_argument('--json', action='store_true')
     args = parser.parse_args(argv)
     rows = []
@@ -48,10 +51,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                 synthesize(0.43, variant, **REPAIRED, solver=solver)
                 solve.append(time.perf_counter() - t0)
                 t0 = time.perf_counter()
-                result = max_delay(variant, **REPAIRED, solver=solver)
+                result = max_delay(variant, **REPAIRED, solver=solver, d_lo=args.d_lo)
                 bisect.append(time.perf_counter() - t0)
                 d_max = result.d_max
-            rows.append({'solver': solver, 'variant': variant, 'd_max': d_max,
+            rows.append({'solver': solver, 'variant': variant, 'd_max': d_max, 'd_lo': args.d_lo,
                          'solve_seconds_median': statistics.median(solve),
                          'bisection_seconds_median': statistics.median(bisect),
                          'solves_per_bisection': result.solves})
