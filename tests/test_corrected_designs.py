@@ -238,3 +238,17 @@ def test_cli_jensen_max_delay_json_contract() -> None:
     assert np.asarray(out['K']).shape == (2, 4)
     code, _ = _cli('lmi', 'max-delay', '--formulation', 'jensen', '--samples', '0', '--json')
     assert code == 2
+
+
+def test_launcher_flattens_a_gain_matrix_for_the_node(tmp_path: Path) -> None:
+    from delay_tools.errors import ScenarioError
+    from delay_tools.launch import node_parameters
+    K = [[-1.0, 0.0, -2.0, 0.0], [0.5, -3.0, 0.0, -4.0]]
+    params = node_parameters(Scenario(controller='joint_feedforward',
+                                      controller_params={'K': K}), tmp_path / 'bag')
+    assert params['controller']['K'] == [-1.0, 0.0, -2.0, 0.0, 0.5, -3.0, 0.0, -4.0]
+    law = make_law('joint_feedforward', make_model('arm2dof'), {'K': params['controller']['K']})
+    np.testing.assert_array_equal(law.K, K)                 # row-major round trip
+    with pytest.raises(ScenarioError, match='controller_params.K'):
+        node_parameters(Scenario(controller='joint_feedforward',
+                                 controller_params={'K': [[1.0, 2.0], [3.0]]}), tmp_path / 'b2')

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
 
+import numpy as np
 import yaml
 
 from .errors import DelayToolsError, ScenarioError
@@ -44,7 +45,12 @@ def node_parameters(scenario: Scenario, bag: Path, *, mode: str = 'lockstep',
                                   'mode': mode}
     for key, value in scenario.controller_params.items():
         if isinstance(value, (list, tuple)):
-            controller[key] = [float(v) for v in value]
+            # ROS parameters are flat arrays: a matrix (e.g. K) goes row-major
+            try:
+                controller[key] = [float(v) for v in np.asarray(value, dtype=np.float64).ravel()]
+            except (TypeError, ValueError):
+                raise ScenarioError(f'controller_params.{key}: must be numbers or a numeric '
+                                    f'matrix, got {value!r}') from None
         elif key in ('kp', 'kd', 'k1', 'k2', 'trajectory_start', 'trajectory_goal',
                      'trajectory_v_max', 'trajectory_a_max', 'effort_limit'):
             controller[key] = [float(value)] * n

@@ -159,8 +159,10 @@ def _run(name: str, scenario: Any, out_dir: Path, overwrite: bool) -> dict[str, 
             'series': (series['/joint_states'], series['/reference'])}
 
 
-def experiment(out_dir: Path, gains: str, *, overwrite: bool) -> dict[str, Any]:
-    """The ROS graph runs and the figures."""
+def experiment(out_dir: Path, gains: str, *, overwrite: bool,
+               corrected: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The ROS graph runs and the figures (``corrected``: :func:`corrected_results`, adds the
+    Jensen K at its design delay and the spectral K at 0.43 s, both law joint_feedforward)."""
     from .launch import default_scenario
     from .scenario import Scenario
     runs = {
@@ -177,10 +179,21 @@ def experiment(out_dir: Path, gains: str, *, overwrite: bool) -> dict[str, Any]:
     for d in SPOT_CHECK:
         runs[f'spot_check_computed_torque_d{d:g}'] = Scenario(
             delay=d, rate_hz=500.0, duration=DURATION, controller_params=stamp)
+    if corrected:
+        jensen, spectral = corrected['jensen'], corrected['spectral_at_0.43']
+        if jensen.get('gains_file'):
+            runs[f"jensen_lmi_d{jensen['design_d']:g}"] = Scenario(
+                delay=jensen['design_d'], rate_hz=RATE_HZ, duration=DURATION,
+                controller='joint_feedforward', gains_file=jensen['gains_file'])
+        from .tracking_linearization import pd_gain
+        runs['spectral_pd_d0.43'] = Scenario(
+            delay=PAPER['d_ana'], rate_hz=RATE_HZ, duration=DURATION,
+            controller='joint_feedforward',
+            controller_params={'K': pd_gain(spectral['kp'], spectral['kd']).tolist()})
     results = {name: _run(name, scenario, out_dir, overwrite) for name, scenario in runs.items()}
     from .bahrami_cli import tracks
     for name in results:
-        if name.startswith('spot_check'):
+        if name.startswith(('spot_check', 'jensen', 'spectral')):
             states, reference = results[name]['series']
             results[name]['tracks'] = _tracks_from_bag(states, reference, tracks)
     figures = plot_figures(results, out_dir)
@@ -277,14 +290,15 @@ def format_table(res: dict[str, Any]) -> str:
         ]
     exp = res.get('experiment')
     if exp:
-        lines.append(f"{'run':<28}{'rms e1':>10}{'rms e2':>10}{'max e1':>10}{'max e2':>10}"
+        lines.append(f"{'run':<36}{'rms e1':>10}{'rms e2':>10}{'max e1':>10}{'max e2':>10}"
                      f"{'peak tau1':>11}{'peak tau2':>11}")
         for name, row in exp['runs'].items():
             j1, j2 = row['joints']['joint1'], row['joints']['joint2']
-            lines.append(f"{name:<28}{j1['rms_error']:>10.4f}{j2['rms_error']:>10.4f}"
+            lines.append(f"{name:<36}{j1['rms_error']:>10.4f}{j2['rms_error']:>10.4f}"
                          f"{j1['max_error']:>10.3f}{j2['max_error']:>10.3f}"
                          f"{j1['effort_peak']:>11.2f}{j2['effort_peak']:>11.2f}")
-        lines.append('(errors rad, torques N m; the d = 0.43 s runs at 200 Hz, 10 s)')
+        lines.append('(errors rad, torques N m; the runs other than Fig. 3 and the spot checks at '
+                     '200 Hz, 10 s)')
         for name, row in exp['runs'].items():
             if 'tracks' in row:
                 lines.append(f"{name}: tracks = {row['tracks']} (ROS graph, the d_sim criterion)")
@@ -300,7 +314,8 @@ def reproduce_main(args: Any) -> int:
         res['corrected'] = corrected_results(out_dir)
         if not args.no_experiment:
             res['experiment'] = experiment(out_dir, res['repaired_set']['gains_file'],
-                                           overwrite=args.overwrite)
+                                           overwrite=args.overwrite,
+                                           corrected=res.get('corrected'))
     except (DelayToolsError, ValueError) as exc:
         print(f'reproduce: {exc}', file=sys.stderr)
         return 1
