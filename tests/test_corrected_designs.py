@@ -18,7 +18,7 @@ import pytest
 from delay_controller.errors import GainsFileError, LawError
 from delay_controller.factory import make_law
 from delay_controller.laws import Measurement
-from delay_controller.nonminimal_law import joint_gain_matrix
+from delay_controller.nonminimal_law import gain_matrix
 from delay_controller.reference import bahrami_reference
 from delay_plant import arm2dof
 from delay_plant.models import make_model
@@ -28,12 +28,12 @@ from delay_tools.jensen_lmi import (JensenLmi, JensenLmiError, bahrami_vertices,
                                     max_delay)
 from delay_tools.scenario import Scenario
 from delay_tools.simulator import simulate
-from delay_tools.tracking_linearization import (error_dynamics_matrix, frozen_abscissa,
-                                                input_matrix, open_loop_growth, pd_gain,
-                                                spectral_design)
+from delay_tools.tracking_linearization import (double_integrator, error_dynamics_matrix,
+                                                frozen_abscissa, input_matrix, open_loop_growth,
+                                                pd_gain, spectral_design)
 
 PARAMS = arm2dof.Arm2DofParams()
-DOUBLE_INTEGRATOR = np.block([[np.zeros((2, 2)), np.eye(2)], [np.zeros((2, 2)), np.zeros((2, 2))]])
+DOUBLE_INTEGRATOR = double_integrator(2)
 
 
 # ---------------------------------------------------------------------------------- the law
@@ -54,22 +54,22 @@ def test_joint_feedforward_is_law_7_at_zero_error_and_a_pd_around_it() -> None:
         # an error adds M(q_r) K e exactly
         off = Measurement(ns, ref.position + [0.01, -0.02], ref.velocity + [0.03, 0.0])
         e = np.array([0.01, -0.02, 0.03, 0.0])
-        extra = arm2dof.mass_matrix(PARAMS, ref.position) @ (joint_gain_matrix([-16, -8], 2) @ e)
+        extra = arm2dof.mass_matrix(PARAMS, ref.position) @ (gain_matrix([-16, -8], 2) @ e)
         np.testing.assert_allclose(law.step(ns, off).effort - tau, extra, rtol=0, atol=1e-12)
 
 
-def test_joint_gain_matrix_forms_and_errors() -> None:
-    np.testing.assert_array_equal(joint_gain_matrix([-2, -3], 2),
+def test_gain_matrix_forms_and_errors() -> None:
+    np.testing.assert_array_equal(gain_matrix([-2, -3], 2),
                                   [[-2, 0, -3, 0], [0, -2, 0, -3]])
-    np.testing.assert_array_equal(joint_gain_matrix([-1, -2, -3, -4], 2),
+    np.testing.assert_array_equal(gain_matrix([-1, -2, -3, -4], 2),
                                   [[-1, 0, -3, 0], [0, -2, 0, -4]])
     full = np.arange(8.0).reshape(2, 4)
-    np.testing.assert_array_equal(joint_gain_matrix(full.ravel().tolist(), 2), full)
-    np.testing.assert_array_equal(joint_gain_matrix(full.tolist(), 2), full)
+    np.testing.assert_array_equal(gain_matrix(full.ravel().tolist(), 2), full)
+    np.testing.assert_array_equal(gain_matrix(full.tolist(), 2), full)
     with pytest.raises(LawError, match='K must be'):
-        joint_gain_matrix([1, 2, 3], 2)
+        gain_matrix([1, 2, 3], 2)
     with pytest.raises(LawError, match='K must be'):
-        joint_gain_matrix([[1, 2], [3, math.nan]], 2)
+        gain_matrix([[1, 2], [3, math.nan]], 2)
     with pytest.raises(LawError, match='unknown joint_feedforward parameter'):
         make_law('joint_feedforward', make_model('arm2dof'), {'kp': 1.0})
     with pytest.raises(LawError, match='needs the arm2dof model'):
@@ -176,7 +176,7 @@ def test_jensen_errors_name_the_argument() -> None:
     with pytest.raises(ValueError, match='kp and kd'):
         pd_gain([1.0, -1.0], [1.0, 1.0])
     with pytest.raises(LawError, match='K must be'):
-        joint_gain_matrix([['a', 'b']], 2)
+        gain_matrix([['a', 'b']], 2)
 
 
 # ----------------------------------------------------------------- the spectral design

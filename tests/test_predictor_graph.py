@@ -58,17 +58,14 @@ def test_predictor_with_link_mass_error_through_the_graph(scale, tmp_path: Path,
 def test_jensen_lmi_gains_drive_the_joint_feedforward_node(tmp_path: Path, ros_context) -> None:
     """The corrected LMI's gains file, read by the controller node (law joint_feedforward), at
     the delay it is certified for: the graph equals the simulator and the arm tracks."""
+    from delay_tools.jensen_cli import jensen_checks, write_jensen_gains
     from delay_tools.jensen_lmi import JensenLmi, bahrami_vertices
-    from delay_controller.gains import write_gains
-    from delay_plant.arm2dof import JOINT_NAMES
-    res = JensenLmi(bahrami_vertices(8)).solve(0.15)
+    lmi = JensenLmi(bahrami_vertices(8))
+    res = lmi.solve(0.15)
     assert res.feasible and res.K is not None
     gains = tmp_path / 'jensen.yaml'
-    write_gains(gains, law='joint_feedforward', model='arm2dof', joint_names=JOINT_NAMES,
-                delay=0.15, measurement_delay=0.15, design={'formulation': 'jensen'},
-                matrices={'K': res.K}, scalars={'margin': res.margin}, solver={
-                    'name': 'CLARABEL', 'status': res.status, 'seconds': res.seconds},
-                certificate={'minus_margin': -float(res.margin), 'ok': True})
+    write_jensen_gains(str(gains), res, 8, jensen_checks(res, lmi.A0s, 8), solver='CLARABEL',
+                       overwrite=False)
     scenario = Scenario(controller='joint_feedforward', duration=6.0, delay=0.15, rate_hz=200.0,
                         gains_file=str(gains))
     nodes = run_graph(ros_context, scenario, tmp_path / 'jensen')

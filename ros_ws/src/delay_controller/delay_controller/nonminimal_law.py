@@ -98,16 +98,23 @@ def generalized_position(params: arm2dof.Arm2DofParams, q: ArrayLike, *,
 
 
 def gain_matrix(value: Any, m: int) -> FloatArray:
-    """K of shape (m, 2m) from a flat row-major list (2 m^2 numbers), a nested list, or two
-    numbers [kp, kd] meaning K = [kp I, kd I] (e.g. [-16, -8]: a PD on each coordinate)."""
-    arr = np.asarray(value, dtype=np.float64)
-    if arr.size == 2:
-        arr = np.hstack((arr.flat[0] * np.eye(m), arr.flat[1] * np.eye(m)))
+    """K of shape (m, 2m) (u = K e: a stabilising K is "negative") from a flat row-major list
+    (2 m^2 numbers), a nested list, two numbers [a, b] meaning K = [a I, b I] (e.g. [-16, -8]:
+    a PD on each coordinate) or 2m numbers [a_1..a_m, b_1..b_m] meaning [diag(a), diag(b)]."""
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise LawError(f'K must be a numeric matrix or list, got {value!r}') from None
+    if arr.ndim == 1 and arr.size == 2:
+        arr = np.hstack((arr[0] * np.eye(m), arr[1] * np.eye(m)))
+    elif arr.ndim == 1 and arr.size == 2 * m:
+        arr = np.hstack((np.diag(arr[:m]), np.diag(arr[m:])))
     elif arr.ndim == 1 and arr.size == 2 * m * m:
         arr = arr.reshape(m, 2 * m)
     if arr.shape != (m, 2 * m) or not np.all(np.isfinite(arr)):
-        raise LawError(f'K must be ({m}, {2 * m}) (nested or {2 * m * m} numbers row-major) or '
-                       f'[kp, kd], with finite entries; got shape {np.shape(value)}')
+        raise LawError(f'K must be ({m}, {2 * m}) (nested or {2 * m * m} numbers row-major), '
+                       f'[a, b] or [a_1..a_{m}, b_1..b_{m}], with finite entries; got shape '
+                       f'{np.shape(value)}')
     return arr
 
 
@@ -170,7 +177,7 @@ class JointFeedforwardLaw:
     name: str = 'joint_feedforward'
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, 'K', joint_gain_matrix(self.K, 2))
+        object.__setattr__(self, 'K', gain_matrix(self.K, 2))
 
     def error(self, measurement: Measurement) -> FloatArray:
         """e_q(s) = [q(s) - q_r(s); qd(s) - qd_r(s)], shape (2n,), s = the measurement's stamp."""
@@ -183,27 +190,6 @@ class JointFeedforwardLaw:
         qdd = ref.acceleration + self.K @ self.error(measurement)
         return Command(effort=arm2dof.inverse_dynamics(self.params, ref.position, ref.velocity, qdd),
                        reference=ref)
-
-
-def joint_gain_matrix(value: Any, n: int) -> FloatArray:
-    """K of shape (n, 2n) (u = K e_q, as :func:`gain_matrix`: a stabilising K is "negative") from
-    a flat row-major list (2 n^2 numbers), a nested list, two numbers [a, b] (K = [a I, b I],
-    e.g. [-16, -8]: a PD) or 2n numbers [a_1..a_n, b_1..b_n] (K = [diag(a), diag(b)])."""
-    try:
-        arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise LawError(f'K must be a numeric matrix or list, got {value!r}') from None
-    if arr.ndim == 1 and arr.size == 2:
-        arr = np.hstack((arr.flat[0] * np.eye(n), arr.flat[1] * np.eye(n)))
-    elif arr.ndim == 1 and arr.size == 2 * n and n != 1:
-        arr = np.hstack((np.diag(arr[:n]), np.diag(arr[n:])))
-    elif arr.ndim == 1 and arr.size == 2 * n * n:
-        arr = arr.reshape(n, 2 * n)
-    if arr.shape != (n, 2 * n) or not np.all(np.isfinite(arr)):
-        raise LawError(f'K must be ({n}, {2 * n}) (nested or {2 * n * n} numbers row-major), '
-                       f'[kp, kd] or [kp_1..kp_{n}, kd_1..kd_{n}], with finite entries; '
-                       f'got shape {np.shape(value)}')
-    return arr
 
 
 @dataclass
@@ -309,7 +295,7 @@ def make_nonminimal_law(model: PlantModel, params: Mapping[str, Any]) -> Nonmini
 
 def make_joint_feedforward_law(model: PlantModel, params: Mapping[str, Any]
                                ) -> JointFeedforwardLaw:
-    """``joint_feedforward`` for the arm2dof model: params K (see :func:`joint_gain_matrix`),
+    """``joint_feedforward`` for the arm2dof model: params K (see :func:`gain_matrix`),
     reference."""
     if not isinstance(model, Arm2DofPlant):
         raise LawError(f"controller 'joint_feedforward' needs the arm2dof model, got "

@@ -384,51 +384,44 @@ def _linear_matrices(controller: str, params: dict[str, Any], gains: str | None
                             'linearised margin of the predicted loop is inf; the value below is '
                             'that of computed torque on the raw delayed error (for reference)')
         return A, BK, info
-    if controller == 'lmi_nonminimal':
-        from delay_controller.nonminimal_law import NONMINIMAL_DEFAULTS, gain_matrix
-        K_value = params.get('K', NONMINIMAL_DEFAULTS['K'])
+    if controller in ('lmi_nonminimal', 'joint_feedforward'):
+        from delay_controller.nonminimal_law import (JOINT_FEEDFORWARD_DEFAULTS,
+                                                     NONMINIMAL_DEFAULTS, gain_matrix)
+
+        from .tracking_linearization import double_integrator, input_matrix
+        nonminimal = controller == 'lmi_nonminimal'
+        defaults = NONMINIMAL_DEFAULTS if nonminimal else JOINT_FEEDFORWARD_DEFAULTS
+        K_value = params.get('K', defaults['K'])
         variant = str(params.get('variant', NONMINIMAL_DEFAULTS['variant']))
         if gains:
             from delay_controller.gains import read_gains
-            gf = read_gains(gains, law='lmi_nonminimal', model='arm2dof')
+            gf = read_gains(gains, law=controller, model='arm2dof')
             if 'K' not in gf.matrices:
                 raise ArgumentProblem(f'{gains}: no matrix K')
             K_value = np.asarray(gf.matrices['K'])
             variant = 'planar' if K_value.shape[0] == 6 else '3d'
-            info['d_lmi_certified'] = gf.delay if gf.certificate.get('ok') else None
-            info['gains_sha256'] = gf.sha256
-        m = {'planar': 6, '3d': 12}.get(variant)
-        if m is None:
-            raise ArgumentProblem(f"variant must be 'planar' or '3d', got {variant!r}")
-        K = gain_matrix(K_value, m)
-        A = np.zeros((2 * m, 2 * m))
-        A[:m, m:] = np.eye(m)
-        B = np.vstack((np.zeros((m, m)), np.eye(m)))
-        info.update(variant=variant, state='e = [pi~; v~]', K_shape=list(K.shape))
-        return A, B @ K, info
-    if controller == 'joint_feedforward':
-        from delay_controller.nonminimal_law import JOINT_FEEDFORWARD_DEFAULTS, joint_gain_matrix
-        K_value = params.get('K', JOINT_FEEDFORWARD_DEFAULTS['K'])
-        if gains:
-            from delay_controller.gains import read_gains
-            gf = read_gains(gains, law='joint_feedforward', model='arm2dof')
-            if 'K' not in gf.matrices:
-                raise ArgumentProblem(f'{gains}: no matrix K')
-            K_value = np.asarray(gf.matrices['K'])
-            if gf.design.get('formulation') == 'jensen':
-                info['d_certified'] = gf.delay if gf.certificate.get('ok') else None
+            certified = gf.delay if gf.certificate.get('ok') else None
+            if nonminimal:
+                info['d_lmi_certified'] = certified
+            elif gf.design.get('formulation') == 'jensen':
+                info['d_certified'] = certified
             else:
                 info['d_design'] = gf.delay      # spectral: a frozen-time design, no certificate
             info['gains_design'] = dict(gf.design)
             info['gains_sha256'] = gf.sha256
-        K = joint_gain_matrix(K_value, 2)
-        A = np.zeros((4, 4))
-        A[:2, 2:] = np.eye(2)
-        B = np.vstack((np.zeros((2, 2)), np.eye(2)))
-        info.update(state='e = [q~; q~\']', K=K.tolist(),
-                    d_exact_linear_model='double integrator: the A0(t) terms along q_r are '
-                    'ignored; d_frozen_linear includes them')
-        return A, B @ K, info
+        if nonminimal:
+            m = {'planar': 6, '3d': 12}.get(variant)
+            if m is None:
+                raise ArgumentProblem(f"variant must be 'planar' or '3d', got {variant!r}")
+            info.update(variant=variant, state='e = [pi~; v~]')
+        else:
+            m = 2
+            info.update(state='e = [q~; q~\']',
+                        d_exact_linear_model='double integrator: the A0(t) terms along q_r are '
+                        'ignored; d_frozen_linear includes them')
+        K = gain_matrix(K_value, m)
+        info.update(K_shape=list(K.shape), **({} if nonminimal else {'K': K.tolist()}))
+        return double_integrator(m), input_matrix(m) @ K, info
     raise ArgumentProblem(f'unknown controller {controller!r}')
 
 

@@ -76,6 +76,35 @@ def _write(path: str, *, K: np.ndarray, d: float, design: dict[str, Any], scalar
     return {'gains_file': str(gf.path), 'sha256': gf.sha256}
 
 
+def jensen_checks(res: Any, vertices: np.ndarray, samples: int) -> dict[str, Any]:
+    """The numpy rechecks of a feasible Jensen solve: the LMIs at its vertices and on a
+    ``DENSE_FACTOR`` x denser grid, and the frozen spectral abscissa of its K on that grid."""
+    from .jensen_lmi import bahrami_vertices, certificate
+    from .tracking_linearization import frozen_abscissa
+    dense_vertices = bahrami_vertices(DENSE_FACTOR * samples)
+    return {'certificate': certificate(res, vertices),
+            'certificate_dense': certificate(res, dense_vertices),
+            'frozen_abscissa_dense': frozen_abscissa(dense_vertices, res.K, res.d)}
+
+
+def write_jensen_gains(path: str, res: Any, samples: int, checks: dict[str, Any], *,
+                       solver: str, overwrite: bool) -> dict[str, Any]:
+    """The gains file of law joint_feedforward for a feasible Jensen solve ``res``."""
+    vertices, dense = checks['certificate'], checks['certificate_dense']
+    return _write(path, K=res.K, d=res.d,
+                  design={'formulation': 'jensen', 'samples': samples, 'reference': 'bahrami',
+                          'law_state': 'e = [q~; qd~]'},
+                  scalars={'margin': float(res.margin or 0.0),
+                           'lmi_dense_phi_max': dense['phi_max'],
+                           'eps_descriptor': float(res.eps_descriptor or 0.0),
+                           'frozen_abscissa_dense': checks['frozen_abscissa_dense']},
+                  solver={'name': solver, 'status': res.status, 'seconds': res.seconds},
+                  certificate={'lmi_vertices_phi_max': vertices['phi_max'],
+                               'minus_Pb_lambda_min': -vertices['Pb_min'],
+                               'ok': bool(vertices['ok'])},
+                  overwrite=overwrite)
+
+
 def jensen_max_delay(args: argparse.Namespace) -> int:
     from .bahrami_cli import ArgumentProblem, _emit
     from .jensen_lmi import JensenLmi, bahrami_vertices, certificate, max_delay
@@ -102,8 +131,7 @@ def jensen_max_delay(args: argparse.Namespace) -> int:
 
 def jensen_synth(args: argparse.Namespace) -> int:
     from .bahrami_cli import ArgumentProblem, _emit
-    from .jensen_lmi import JensenLmi, bahrami_vertices, certificate
-    from .tracking_linearization import frozen_abscissa
+    from .jensen_lmi import JensenLmi, bahrami_vertices
     if not (math.isfinite(args.d) and args.d > 0):
         raise ArgumentProblem(f'--d must be a finite number > 0, got {args.d}')
     samples = _check_samples(args.samples)
@@ -120,30 +148,17 @@ def jensen_synth(args: argparse.Namespace) -> int:
             out['gains_error'] = 'not written: the LMI is not feasible at this d'
         _emit(out, args.json)
         return 1
-    vertices = certificate(res, lmi.A0s)
-    dense = certificate(res, bahrami_vertices(DENSE_FACTOR * samples))
-    frozen = frozen_abscissa(bahrami_vertices(DENSE_FACTOR * samples), res.K, args.d)
-    out.update(K=res.K.tolist(), certificate=vertices, certificate_dense=dense,
-               frozen_abscissa_dense=frozen)
-    if not dense['ok'] or not frozen < 0:
+    checks = jensen_checks(res, lmi.A0s, samples)
+    out.update(K=res.K.tolist(), **checks)
+    if not checks['certificate_dense']['ok'] or not checks['frozen_abscissa_dense'] < 0:
         out['warning'] = (f'certified at the {samples} vertices, but not on the {DENSE_FACTOR}x '
                           'denser check grid: design at a slightly smaller d')
         print(f'lmi synth: warning: {out["warning"]}', file=sys.stderr)
     if args.gains_out:
         from delay_controller.errors import GainsFileError
-        cert = {'lmi_vertices_phi_max': vertices['phi_max'],
-                'minus_Pb_lambda_min': -vertices['Pb_min'], 'ok': bool(vertices['ok'])}
         try:
-            out.update(_write(args.gains_out, K=res.K, d=args.d,
-                              design={'formulation': 'jensen', 'samples': samples,
-                                      'reference': 'bahrami', 'law_state': 'e = [q~; qd~]'},
-                              scalars={'margin': float(res.margin or 0.0),
-                                       'lmi_dense_phi_max': dense['phi_max'],
-                                       'eps_descriptor': float(res.eps_descriptor or 0.0),
-                                       'frozen_abscissa_dense': frozen},
-                              solver={'name': args.solver, 'status': res.status,
-                                      'seconds': res.seconds},
-                              certificate=cert, overwrite=args.overwrite))
+            out.update(write_jensen_gains(args.gains_out, res, samples, checks,
+                                          solver=args.solver, overwrite=args.overwrite))
         except GainsFileError as exc:
             print(f'lmi synth: {exc}', file=sys.stderr)
             return 1

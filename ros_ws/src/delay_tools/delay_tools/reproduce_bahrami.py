@@ -89,12 +89,10 @@ def corrected_results(out_dir: Path) -> dict[str, Any]:
     """The corrected designs for law joint_feedforward: the Jensen LMI (d_max, a K at 0.15 s and
     its linear, frozen and nonlinear margins; infeasible at 0.43 s) and the spectral design at
     0.43 s (does any per-joint PD make every frozen linearisation decay?)."""
-    from delay_controller.gains import write_gains
-    from delay_plant.arm2dof import JOINT_NAMES
-
     from .bahrami_cli import _frozen_margin, _linear_matrices, _sim_margin, tracks
     from .delay_margin import exact_delay_margin
-    from .jensen_lmi import JensenLmi, bahrami_vertices, certificate, max_delay
+    from .jensen_cli import jensen_checks, write_jensen_gains
+    from .jensen_lmi import JensenLmi, bahrami_vertices, max_delay
     from .scenario import Scenario
     from .simulator import simulate
     from .tracking_linearization import open_loop_growth, spectral_design
@@ -112,22 +110,15 @@ def corrected_results(out_dir: Path) -> dict[str, Any]:
     }
     if design.feasible and design.K is not None:
         K = design.K
-        dense = certificate(design, bahrami_vertices(4 * JENSEN_SAMPLES))
+        checks = jensen_checks(design, vertices, JENSEN_SAMPLES)
         gains = out_dir / f'jensen_d{JENSEN_DESIGN_D:g}.yaml'
-        write_gains(gains, law='joint_feedforward', model='arm2dof', joint_names=JOINT_NAMES,
-                    delay=JENSEN_DESIGN_D, measurement_delay=JENSEN_DESIGN_D,
-                    design={'formulation': 'jensen', 'samples': JENSEN_SAMPLES},
-                    matrices={'K': K}, scalars={'margin': float(design.margin or 0.0),
-                                                'lmi_dense_phi_max': dense['phi_max']},
-                    solver={'name': 'CLARABEL', 'status': design.status,
-                            'seconds': design.seconds},
-                    certificate={'lmi_vertices_phi_max': certificate(design, vertices)['phi_max'],
-                                 'ok': bool(certificate(design, vertices)['ok'])},
-                    overwrite=True)
+        write_jensen_gains(str(gains), design, JENSEN_SAMPLES, checks, solver='CLARABEL',
+                           overwrite=True)
         A, BK, _ = _linear_matrices('joint_feedforward', {'K': K.tolist()}, None)
         sim = _sim_margin('joint_feedforward', {'K': K.tolist()}, d_guess=JENSEN_DESIGN_D,
                           duration=DURATION, rate=RATE_HZ, d_max=1.0, tol=5e-3, gains=None)
-        jensen.update(K=K.tolist(), gains_file=str(gains), certificate_dense_ok=dense['ok'],
+        jensen.update(K=K.tolist(), gains_file=str(gains),
+                      certificate_dense_ok=checks['certificate_dense']['ok'],
                       d_exact_linear_of_K=exact_delay_margin(A, BK),
                       d_frozen_linear_of_K=_frozen_margin(K)['d_frozen_linear'],
                       d_sim_of_K=sim.get('d_sim'))
@@ -136,7 +127,8 @@ def corrected_results(out_dir: Path) -> dict[str, Any]:
     run = simulate(Scenario(controller='joint_feedforward', controller_params={
         'K': spec.K.tolist()}, delay=PAPER['d_ana'], duration=DURATION, rate_hz=RATE_HZ))
     ok, peak = tracks(run)
-    spectral = {'d': PAPER['d_ana'], 'samples': SPECTRAL_SAMPLES, 'kp': spec.kp.tolist(),
+    spectral = {'d': PAPER['d_ana'], 'samples': SPECTRAL_SAMPLES, 'K': spec.K.tolist(),
+                'kp': spec.kp.tolist(),
                 'kd': spec.kd.tolist(), 'worst_abscissa': spec.worst_abscissa,
                 'decays': spec.decays, 'seconds': spec.seconds, 'sim_tracks': ok,
                 'sim_peak_last_window': peak}
@@ -185,11 +177,9 @@ def experiment(out_dir: Path, gains: str, *, overwrite: bool,
             runs[f"jensen_lmi_d{jensen['design_d']:g}"] = Scenario(
                 delay=jensen['design_d'], rate_hz=RATE_HZ, duration=DURATION,
                 controller='joint_feedforward', gains_file=jensen['gains_file'])
-        from .tracking_linearization import pd_gain
         runs['spectral_pd_d0.43'] = Scenario(
             delay=PAPER['d_ana'], rate_hz=RATE_HZ, duration=DURATION,
-            controller='joint_feedforward',
-            controller_params={'K': pd_gain(spectral['kp'], spectral['kd']).tolist()})
+            controller='joint_feedforward', controller_params={'K': spectral['K']})
     results = {name: _run(name, scenario, out_dir, overwrite) for name, scenario in runs.items()}
     from .bahrami_cli import tracks
     for name in results:

@@ -55,6 +55,11 @@ def input_matrix(n: int = 2) -> FloatArray:
     return np.vstack((np.zeros((n, n)), np.eye(n)))
 
 
+def double_integrator(n: int = 2) -> FloatArray:
+    """A = [[0, I], [0, 0]], shape (2n, 2n): the error dynamics with every A0(t) term dropped."""
+    return np.block([[np.zeros((n, n)), np.eye(n)], [np.zeros((n, n)), np.zeros((n, n))]])
+
+
 def sample_times(count: int = DEFAULT_SAMPLES, period: float = BAHRAMI_PERIOD) -> FloatArray:
     """``count`` equally spaced times in [0, period), s."""
     if count < 1:
