@@ -26,18 +26,18 @@ from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2 import Writer as RosbagsWriter
 from rosbags.typesys import Stores, get_typestore
 
-from delay_tools import signals as signals_module
-from delay_tools.analysis import analyze, analyze_bag, parse_window
-from delay_tools.analyze_cli import add_parsers, main, manifest_differences
-from delay_tools.bag import MANIFEST_NAME, BagWriter
+from delay_tools.bags import signals as signals_module
+from delay_tools.analysis.analyze import analyze, analyze_bag, parse_window
+from delay_tools.cli.analyze import add_parsers, main, manifest_differences
+from delay_tools.bags.writer import MANIFEST_NAME, BagWriter
 from delay_tools.errors import BagError
-from delay_tools.signals import (
+from delay_tools.bags.signals import (
     decode_clock,
     decode_diagnostic_array,
     decode_joint_state,
     load_signals,
 )
-from delay_tools.summary import format_summary, summarize
+from delay_tools.analysis.summary import format_summary, summarize
 
 TS = get_typestore(Stores.ROS2_JAZZY)
 T = TS.types
@@ -515,7 +515,7 @@ def test_truncated_and_corrupt_bags_give_a_clear_error(tmp_path: Path, run_bag: 
 def test_plots_render_headless(tmp_path: Path, run_bag: Path) -> None:
     from PIL import Image
 
-    from delay_tools.plots import write_compare_plots, write_plots
+    from delay_tools.analysis.plots import write_compare_plots, write_plots
 
     analysis = analyze_bag(run_bag)
     files = write_plots(analysis, tmp_path / 'plots')
@@ -661,7 +661,7 @@ def test_summary_still_works(run_bag: Path) -> None:
 
 
 def test_benchmark_script_runs(capsys: pytest.CaptureFixture[str]) -> None:
-    from delay_tools.analysis_bench import joint_state_cdr, main as bench_main
+    from delay_tools.bench.analysis import joint_state_cdr, main as bench_main
 
     data = joint_state_cdr(3_000_000_001, NAMES, (1.0, 2.0), (), (3.0, -4.0), frame_id='ab')
     assert data == js_cdr(3_000_000_001, NAMES, (1.0, 2.0), (), (3.0, -4.0), frame_id='ab')
@@ -673,7 +673,7 @@ def test_benchmark_script_runs(capsys: pytest.CaptureFixture[str]) -> None:
 def test_progress_bar_only_on_a_terminal() -> None:
     import io
 
-    from delay_tools import analyze_cli
+    from delay_tools.cli import analyze as analyze_cli
 
     class Tty(io.StringIO):
         def isatty(self) -> bool:

@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from delay_tools.analysis import analyze_bag
-from delay_tools.scenario import Scenario
-from delay_tools.simulator import simulate
+from delay_tools.analysis.analyze import analyze_bag
+from delay_tools.loop.scenario import Scenario
+from delay_tools.loop.simulator import simulate
 
 from graph_harness import record_run
 
@@ -69,7 +69,7 @@ def test_cli_json_through_a_subprocess(graph_bag: Path) -> None:
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, check=False)
     if proc.returncode == 2 and 'invalid choice' in proc.stderr:
         # cli.py does not have the subcommand yet: the module's own entry point.
-        cmd[2] = 'delay_tools.analyze_cli'
+        cmd[2] = 'delay_tools.cli.analyze'
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, check=False)
     assert proc.returncode == 0, proc.stderr[-3000:]
     out = json.loads(proc.stdout)  # exactly one JSON object on stdout

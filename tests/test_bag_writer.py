@@ -1,4 +1,4 @@
-"""Bag conformance of delay_tools.bag.BagWriter (no ROS needed).
+"""Bag conformance of delay_tools.bags.writer.BagWriter (no ROS needed).
 
 A bag with /clock, /joint_states, /joint_states/delayed and /joint_command is written from CDR
 bytes serialized by rosbags' Jazzy typestore, then read back with rosbags' AnyReader, with
@@ -22,8 +22,8 @@ from rosbags.interfaces import QosDurability, QosHistory, QosReliability
 from rosbags.rosbag2.metadata import parse_qos
 from rosbags.typesys import Stores, get_typestore
 
-from delay_tools.bag import DEFAULT_QOS_YAML, MANIFEST_NAME, BagWriter, qos_yaml
-from delay_tools.bagread import (
+from delay_tools.bags.writer import DEFAULT_QOS_YAML, MANIFEST_NAME, BagWriter, qos_yaml
+from delay_tools.bags.reader import (
     mcap_files,
     read_manifest,
     read_messages,

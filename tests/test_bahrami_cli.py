@@ -1,4 +1,4 @@
-"""Tests of delay_tools.bahrami_cli (``lmi max-delay``, ``lmi synth``, ``margin``) via main()."""
+"""Tests of delay_tools.cli.bahrami (``lmi max-delay``, ``lmi synth``, ``margin``) via main()."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from delay_tools import bahrami_cli
+from delay_tools.cli import bahrami as bahrami_cli
 
 #: Pinned in tests/test_bahrami_lmi.py (Clarabel, eps 1e-6, tol 1e-3): beta2 = 0.01, h = 10.
 REPAIRED = ['--beta2', '0.01', '--h', '10']

@@ -1,4 +1,4 @@
-"""Tests of delay_tools.bahrami_lmi: LMIs (9)-(13) of Bahrami & Namvar, Theorem 1.
+"""Tests of delay_tools.lmi.bahrami: LMIs (9)-(13) of Bahrami & Namvar, Theorem 1.
 
 Pinned numbers (Clarabel 0.11, cvxpy 1.9, eps = 1e-6, structure 'reduced', tol 1e-3 s):
 
@@ -19,7 +19,7 @@ import math
 import numpy as np
 import pytest
 
-from delay_tools.bahrami_lmi import (
+from delay_tools.lmi.bahrami import (
     LMI_NAMES,
     LmiProblem,
     assemble_lmi9,
@@ -35,7 +35,7 @@ from delay_tools.bahrami_lmi import (
     synthesize,
     system_matrices,
 )
-from delay_tools.delay_margin import exact_delay_margin
+from delay_tools.dde.margin import exact_delay_margin
 from delay_tools.errors import LmiError
 
 PAPER = dict(beta1=1.7, beta2=260.0, delta1=100.0, delta2=100.0, h=0.1)

@@ -7,9 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from delay_tools.analysis import analyze_bag
-from delay_tools.bagread import read_messages
-from delay_tools.scenario import Scenario
+from delay_tools.analysis.analyze import analyze_bag
+from delay_tools.bags.reader import read_messages
+from delay_tools.loop.scenario import Scenario
 
 from graph_harness import run_graph
 

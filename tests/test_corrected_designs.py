@@ -22,13 +22,13 @@ from delay_controller.nonminimal_law import gain_matrix
 from delay_controller.reference import bahrami_reference
 from delay_plant import arm2dof
 from delay_plant.models import make_model
-from delay_tools.delay_margin import exact_delay_margin
+from delay_tools.dde.margin import exact_delay_margin
 from delay_tools.errors import LmiError
-from delay_tools.jensen_lmi import (JensenLmi, JensenLmiError, bahrami_vertices, certificate,
+from delay_tools.lmi.jensen import (JensenLmi, JensenLmiError, bahrami_vertices, certificate,
                                     max_delay)
-from delay_tools.scenario import Scenario
-from delay_tools.simulator import simulate
-from delay_tools.tracking_linearization import (double_integrator, error_dynamics_matrix,
+from delay_tools.loop.scenario import Scenario
+from delay_tools.loop.simulator import simulate
+from delay_tools.design.linearization import (double_integrator, error_dynamics_matrix,
                                                 frozen_abscissa, input_matrix, open_loop_growth,
                                                 pd_gain, spectral_design)
 
@@ -242,7 +242,7 @@ def test_cli_jensen_max_delay_json_contract() -> None:
 
 def test_launcher_flattens_a_gain_matrix_for_the_node(tmp_path: Path) -> None:
     from delay_tools.errors import ScenarioError
-    from delay_tools.launch import node_parameters
+    from delay_tools.launch.launcher import node_parameters
     K = [[-1.0, 0.0, -2.0, 0.0], [0.5, -3.0, 0.0, -4.0]]
     params = node_parameters(Scenario(controller='joint_feedforward',
                                       controller_params={'K': K}), tmp_path / 'bag')

@@ -16,7 +16,7 @@ from scipy.special import lambertw
 
 from delay_plant.motor_joints import (
     PUMA_DELAY, PUMA_GAINS, PUMA_JOINTS, PUMA_SIGMA, error_dynamics_coefficients)
-from delay_tools.dde_roots import (
+from delay_tools.dde.roots import (
     DdeError, characteristic_matrix, delay_margin, rightmost_roots, spectral_abscissa,
     stability_h_range)
 

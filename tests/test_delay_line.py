@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from delay_tools.cdr import header_stamp_ns
-from delay_tools.delay_line import DelayLine
+from delay_tools.bags.cdr import header_stamp_ns
+from delay_tools.loop.delay_line import DelayLine
 from delay_tools.errors import RelayError
 
 MS = 1_000_000

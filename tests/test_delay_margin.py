@@ -1,4 +1,4 @@
-"""Tests of delay_tools.delay_margin: exact delay margin of e' = A e + BK e(t - d).
+"""Tests of delay_tools.dde.margin: exact delay margin of e' = A e + BK e(t - d).
 
 Pinned: the critically damped computed-torque loop e'' = -2 wn e'(t-d) - wn^2 e(t-d) loses
 stability at d = 0.647409 / wn (closed form: (w/wn)^2 = 2 + sqrt(5), d wn = atan(2 w/wn) / (w/wn)),
@@ -13,7 +13,7 @@ import math
 import numpy as np
 import pytest
 
-from delay_tools.delay_margin import (
+from delay_tools.dde.margin import (
     characteristic_roots,
     computed_torque_margin,
     computed_torque_matrices,

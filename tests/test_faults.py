@@ -13,9 +13,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from delay_tools.launch import NODE_MODULES, child_environment, node_parameters, \
+from delay_tools.launch.launcher import NODE_MODULES, child_environment, node_parameters, \
     write_params_file
-from delay_tools.scenario import Scenario
+from delay_tools.loop.scenario import Scenario
 
 pytestmark = [pytest.mark.multiprocess, pytest.mark.slow, pytest.mark.timeout(400)]
 
@@ -106,7 +106,7 @@ def test_two_runs_at_once_pick_distinct_domains_and_never_see_each_other(tmp_pat
         for topic in ('/clock', '/joint_states', '/joint_states/delayed', '/joint_command',
                       '/reference'):
             assert summary['counts'][topic] == 3001, (k, topic)
-        from delay_tools.signals import load_signals
+        from delay_tools.bags.signals import load_signals
         signals = load_signals(bag)
         manifest = signals.manifest()
         domains.append(int(manifest['ros_domain_id']))

@@ -1,4 +1,4 @@
-"""``gomez`` subcommands (delay_tools.gomez_cli) and ``reproduce_gomez.analytic_results``.
+"""``gomez`` subcommands (delay_tools.cli.gomez) and ``reproduce_gomez.analytic_results``.
 
 Pinned numbers are those of the paper's Sec. 3 example as recomputed in test_gomez_lmi.py and
 test_dde_roots.py (which hold the evidence, e.g. for the joint-2 erratum of the printed P).
@@ -16,11 +16,12 @@ import numpy as np
 import pytest
 
 from delay_plant.motor_joints import PUMA_GAINS, PUMA_JOINTS, error_dynamics_coefficients
-from delay_tools import dde_roots, gomez_lmi
+from delay_tools.dde import roots as dde_roots
+from delay_tools.lmi import gomez as gomez_lmi
 from delay_controller.gains import read_gains
-from delay_tools.gomez_cli import (
+from delay_tools.cli.gomez import (
     add_parsers, crossing_analysis, decay_h_intervals, joint_problem, main)
-from delay_tools.reproduce_gomez import JOINT_KEYS, analytic_results, format_table
+from delay_tools.papers.gomez import JOINT_KEYS, analytic_results, format_table
 
 
 @pytest.fixture(autouse=True, scope='module')
@@ -366,9 +367,9 @@ def test_building_the_parser_does_not_import_cvxpy() -> None:
     import subprocess
     import sys
     code = ('import argparse, sys\n'
-            'from delay_tools.gomez_cli import DEFAULT_SOLVER, add_parsers\n'
+            'from delay_tools.cli.gomez import DEFAULT_SOLVER, add_parsers\n'
             'add_parsers(argparse.ArgumentParser().add_subparsers())\n'
-            "assert 'cvxpy' not in sys.modules and 'delay_tools.gomez_lmi' not in sys.modules\n"
+            "assert 'cvxpy' not in sys.modules and 'delay_tools.lmi.gomez' not in sys.modules\n"
             "assert DEFAULT_SOLVER == 'CLARABEL'\n")
     subprocess.run([sys.executable, '-c', code], check=True, timeout=60)
     assert gomez_lmi.DEFAULT_SOLVER == 'CLARABEL'

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from delay_tools.gomez_experiment import CONTROLLERS, compare, experiment_scenario, run_metrics, \
+from delay_tools.papers.gomez_experiment import CONTROLLERS, compare, experiment_scenario, run_metrics, \
     series_from_bag, series_from_simulation
 
 from graph_harness import run_graph

@@ -8,8 +8,8 @@ import pytest
 from delay_plant.motor_joints import (
     PUMA_DELAY, PUMA_GAINS, PUMA_JOINTS, PUMA_SIGMA, disturbance_bound,
     error_dynamics_coefficients)
-from delay_tools import dde_roots
-from delay_tools.gomez_lmi import (
+from delay_tools.dde import roots as dde_roots
+from delay_tools.lmi.gomez import (
     LmiArgumentError, check_theorem4, closed_loop_matrices, hurwitz_margin, lmi_matrix, max_h,
     min_mu, mu_bound, solve_theorem4)
 

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from delay_controller.controller_node import ControllerNode
-from delay_tools.bagread import read_messages
-from delay_tools.scenario import Scenario
-from delay_tools.signals import load_signals
-from delay_tools.simulator import simulate
+from delay_tools.bags.reader import read_messages
+from delay_tools.loop.scenario import Scenario
+from delay_tools.bags.signals import load_signals
+from delay_tools.loop.simulator import simulate
 
 from graph_harness import record_run, run_graph
 

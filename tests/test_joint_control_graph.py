@@ -10,9 +10,9 @@ import pytest
 from delay_controller.errors import LawError
 from delay_controller.factory import make_law
 from delay_plant.models import make_model
-from delay_tools.scenario import Scenario
-from delay_tools.signals import load_signals
-from delay_tools.simulator import simulate
+from delay_tools.loop.scenario import Scenario
+from delay_tools.bags.signals import load_signals
+from delay_tools.loop.simulator import simulate
 
 from graph_harness import run_graph
 

@@ -61,7 +61,7 @@ def test_every_tick_topic_has_one_message_per_tick(launched) -> None:
 
 
 def test_delayed_stamps_lag_by_d(launched) -> None:
-    from delay_tools.signals import load_signals
+    from delay_tools.bags.signals import load_signals
     signals = load_signals(launched[0])
     states = signals.series['/joint_states'].stamp_ns
     delayed = signals.series['/joint_states/delayed'].stamp_ns
@@ -118,7 +118,7 @@ def test_metadata_yaml_is_version_9_and_matches_the_file(launched) -> None:
     assert meta['version'] == 9
     assert meta['storage_identifier'] == 'mcap'
     assert meta['relative_file_paths'] == [f'{bag.name}_0.mcap']
-    from delay_tools.bagread import topic_counts
+    from delay_tools.bags.reader import topic_counts
     counts = topic_counts(bag)
     assert meta['message_count'] == sum(counts.values())
     listed = {t['topic_metadata']['name']: t['message_count']
@@ -128,7 +128,7 @@ def test_metadata_yaml_is_version_9_and_matches_the_file(launched) -> None:
 
 
 def test_manifest_records_the_scenario(launched) -> None:
-    from delay_tools.signals import load_signals
+    from delay_tools.bags.signals import load_signals
     manifest = load_signals(launched[0]).manifest()
     assert manifest['scenario']['delay'] == DELAY
     assert manifest['scenario']['duration'] == DURATION

@@ -11,8 +11,8 @@ from delay_controller.laws import Measurement
 from delay_controller.reference import bahrami_reference
 from delay_plant import arm2dof
 from delay_plant.models import make_model
-from delay_tools.scenario import Scenario
-from delay_tools.simulator import simulate
+from delay_tools.loop.scenario import Scenario
+from delay_tools.loop.simulator import simulate
 
 P = arm2dof.Arm2DofParams()
 

@@ -20,7 +20,7 @@ from delay_plant import arm2dof
 from delay_plant.integrator import rk4_step
 from delay_plant.models import Arm2DofPlant
 from delay_plant.plant import PlantStepper
-from delay_tools.delay_line import DelayLine
+from delay_tools.loop.delay_line import DelayLine
 
 P = arm2dof.Arm2DofParams()
 

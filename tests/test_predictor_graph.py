@@ -7,9 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from delay_tools.scenario import Scenario
-from delay_tools.signals import load_signals
-from delay_tools.simulator import simulate
+from delay_tools.loop.scenario import Scenario
+from delay_tools.bags.signals import load_signals
+from delay_tools.loop.simulator import simulate
 
 from graph_harness import run_graph
 
@@ -58,8 +58,8 @@ def test_predictor_with_link_mass_error_through_the_graph(scale, tmp_path: Path,
 def test_jensen_lmi_gains_drive_the_joint_feedforward_node(tmp_path: Path, ros_context) -> None:
     """The corrected LMI's gains file, read by the controller node (law joint_feedforward), at
     the delay it is certified for: the graph equals the simulator and the arm tracks."""
-    from delay_tools.jensen_cli import jensen_checks, write_jensen_gains
-    from delay_tools.jensen_lmi import JensenLmi, bahrami_vertices
+    from delay_tools.cli.jensen import jensen_checks, write_jensen_gains
+    from delay_tools.lmi.jensen import JensenLmi, bahrami_vertices
     lmi = JensenLmi(bahrami_vertices(8))
     res = lmi.solve(0.15)
     assert res.feasible and res.K is not None

@@ -57,6 +57,6 @@ def test_signal_closes_the_bag_with_every_message(signum, tmp_path: Path, ros_co
         positions = [reader.deserialize(raw, c.msgtype).position[0]
                      for c, _, raw in reader.messages(connections=conns)]
     assert positions == pytest.approx([k * 0.1 for k in range(50)])
-    from delay_tools.bagread import read_metadata_records
+    from delay_tools.bags.reader import read_metadata_records
     check = read_metadata_records(bag)['delay_loop_check']
     assert json.loads(check['ok']) is False

@@ -67,7 +67,7 @@ def test_sigkill_then_recover_keeps_everything_flushed(tmp_path: Path, ros_conte
         positions = [reader.deserialize(raw, c.msgtype).position[0]
                      for c, _, raw in reader.messages(connections=conns)]
     assert positions == [float(k) for k in range(300)]
-    from delay_tools.bagread import read_manifest
+    from delay_tools.bags.reader import read_manifest
     assert read_manifest(out) is not None
 
 

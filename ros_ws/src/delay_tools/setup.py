@@ -26,7 +26,7 @@ setup(
         'console_scripts': [
             'relay_node = delay_tools.relay_node:main',
             'recorder_node = delay_tools.recorder_node:main',
-            'delay_tools = delay_tools.cli:main',
+            'delay_tools = delay_tools.cli.main:main',
         ],
     },
 )

@@ -28,7 +28,7 @@ up to integration error (and a start-up offset if q(0) != q_r(0) - which the pap
 pi_r(0) = 0 silently assumes away).
 
 Variants: ``planar`` (m = 6: p_i in the x-y plane, omega_iz) and ``3d`` (m = 12: p_i in R^3,
-omega_i^i in R^3; alpha_i = [0, 0, absolute angle]), matching delay_tools.bahrami_lmi's D;
+omega_i^i in R^3; alpha_i = [0, 0, absolute angle]), matching delay_tools.lmi.bahrami's D;
 K has shape (m, 2m) (u = K e, the sign as synthesised: K = X Z^-1 is a stabilising, i.e.
 "negative", feedback).
 
@@ -40,8 +40,8 @@ K has shape (m, 2m) (u = K e, the sign as synthesised: K = X Z^-1 is a stabilisi
 Since J^T(q_r) D vdot_r = M(q_r) qdd_r + C(q_r, qd_r) qd_r and J^T(q_r) g_c = g(q_r), this is law
 (7) with its feedback written on the joint error instead of the non-minimal one: feedforward at
 the (undelayed, known) reference, delayed feedback only.  Linearised along the reference it is
-exactly x~' = A0(t) x~ + B K x~(t - d) (B = [0; I]; delay_tools.tracking_linearization), the
-model the corrected LMI (delay_tools.jensen_lmi) and the spectral design certify; their gains
+exactly x~' = A0(t) x~ + B K x~(t - d) (B = [0; I]; delay_tools.design.linearization), the
+model the corrected LMI (delay_tools.lmi.jensen) and the spectral design certify; their gains
 files are written for this law.
 
 ``PredictorLaw`` (law name ``predictor``) - a model-based predictor, beyond the paper

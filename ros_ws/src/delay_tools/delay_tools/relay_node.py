@@ -24,10 +24,10 @@ from rosgraph_msgs.msg import Clock
 from delay_plant.ros_common import diagnostic_array, loop_qos, ns_from_stamp, \
     set_ros_environment_defaults, steady_clock
 
-from .cdr import has_header_first, header_stamp_ns, import_message_type
-from .channel import Channel, ChannelModel
-from .delay_line import DelayLine
-from .errors import RelayError
+from delay_tools.bags.cdr import has_header_first, header_stamp_ns, import_message_type
+from delay_tools.loop.channel import Channel, ChannelModel
+from delay_tools.loop.delay_line import DelayLine
+from delay_tools.errors import RelayError
 
 
 class RelayNode(Node):

@@ -1,0 +1,1 @@
+"""Recorded runs analysed offline: alignment, metrics, verdicts, reports, plots, summaries."""

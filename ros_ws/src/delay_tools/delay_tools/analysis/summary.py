@@ -1,0 +1,77 @@
+"""The run summary printed by the launcher: tracking error, torque, speed, from the bag alone."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from delay_tools.errors import BagError
+from delay_tools.bags.signals import RunSignals, load_signals
+
+
+def tracking_error(signals: RunSignals) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
+    """q - q_r at equal stamps of /joint_states and /reference: (stamps_ns (K,), error (K, n))."""
+    try:
+        states = signals.series['/joint_states']
+        reference = signals.series['/reference']
+    except KeyError as exc:
+        raise BagError(f'{signals.path}: bag has no {exc.args[0]} topic') from None
+    common, i_state, i_ref = np.intersect1d(states.stamp_ns, reference.stamp_ns,
+                                            return_indices=True)
+    order = [reference.names.index(j) for j in states.names]
+    error = states.position[i_state] - reference.position[i_ref][:, order]
+    return common, error, states.names
+
+
+def summarize(path: str | Path) -> dict[str, Any]:
+    """Per-joint RMS/max tracking error (rad), peak applied effort, loop speed of one bag."""
+    signals = load_signals(path)
+    stamps, error, names = tracking_error(signals)
+    states = signals.series['/joint_states']
+    applied = states.effort
+    joints = {}
+    for j, name in enumerate(names):
+        joints[name] = {
+            'rms_error': float(np.sqrt(np.mean(error[:, j] ** 2))) if len(error) else None,
+            'max_error': float(np.max(np.abs(error[:, j]))) if len(error) else None,
+            'effort_peak': float(np.nanmax(np.abs(applied[:, j]))) if len(applied) else None,
+        }
+    diag = signals.plant_diagnostics
+    wall = float(diag.get('wall_seconds', 'nan'))
+    sim = float(diag.get('sim_seconds', 'nan'))
+    ticks = int(diag.get('ticks_published', len(states.stamp_ns)))
+    return {
+        'bag': str(Path(path)),
+        'joints': joints,
+        'loop': {
+            'ticks': ticks,
+            'dt': float(np.median(np.diff(states.stamp_ns)) * 1e-9) if len(states.stamp_ns) > 1
+            else None,
+            'steps_per_second': ticks / wall if wall > 0 else None,
+            'realtime_factor': sim / wall if wall > 0 else None,
+            'wall_seconds': wall,
+        },
+        'counts': signals.counts,
+    }
+
+
+def _cell(value: Any, fmt: str) -> str:
+    """``value`` formatted, or ``-`` when it is missing (``None``)."""
+    return '-' if value is None else format(value, fmt)
+
+
+def format_summary(summary: dict[str, Any]) -> str:
+    """A short table for the terminal (``-`` for a value the bag cannot give)."""
+    lines = [f"bag: {summary['bag']}",
+             f"{'joint':<10}{'rms error [rad]':>18}{'max error [rad]':>18}{'peak effort':>20}"]
+    for name, row in summary['joints'].items():
+        lines.append(f"{name:<10}{_cell(row['rms_error'], '.5f'):>18}"
+                     f"{_cell(row['max_error'], '.5f'):>18}{_cell(row['effort_peak'], '.3f'):>20}")
+    loop = summary['loop']
+    sps = loop['steps_per_second']
+    rtf = loop['realtime_factor']
+    lines.append(f"ticks: {loop['ticks']}   steps/s: {sps:.0f}   real-time factor: "
+                 f"{_cell(rtf, '.3f')}" if sps else f"ticks: {loop['ticks']}")
+    return '\n'.join(lines)

@@ -1,0 +1,1 @@
+"""rosbag2 MCAP bags: the writer, the reader, the CDR codec, the manifest, recovery, signals."""

@@ -1,0 +1,1 @@
+"""Benchmarks: loop speed against the transport floor, LMI solve times, analysis speed."""

@@ -1,0 +1,1 @@
+"""Exact analysis of linear delay-differential equations: spectra, delay margins, crossings."""

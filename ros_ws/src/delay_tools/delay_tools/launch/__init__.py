@@ -1,0 +1,1 @@
+"""The launcher: node parameters, processes, domain reservation."""

@@ -1,0 +1,288 @@
+"""A corrected delay-dependent LMI for the arm's tracking error: Jensen + descriptor synthesis.
+
+Why a corrected LMI
+-------------------
+The paper's LMIs (9)-(13) are infeasible at its printed parameters for every d > 0
+(``bahrami_lmi``, necessary condition N2: h <= 1 lets dB = M F N cancel the feedback), and with
+repaired parameters they certify a K that does not track the nonlinear arm even at d = 0: the
+undelayed error terms (gravity and inertia "stiffness" around the moving reference, the w(t) of
+(17)) are bounded there by beta2 ||eta||, a bound the certificate never checks against the arm.
+Here those terms are not bounded away but modelled: along the reference the error of the law
+``joint_feedforward`` obeys exactly, to first order (``tracking_linearization``)::
+
+    e'(t) = A0(t) e(t) + B K e(t - d),   A0(t) in co{A0(t_1), ..., A0(t_N)}  (sampled polytope)
+
+and K is synthesised so that one Lyapunov-Krasovskii functional decreases for *every* A0 in the
+polytope, however fast it varies (the LMI is affine in A0).
+
+The LMI (Fridman, "Introduction to Time-Delay Systems", 2014, Sec. 3.6: Jensen + descriptor)
+-------------------------------------------------------------------------------------------
+V = x^T P x + int_{t-d}^t x^T S x + d int_{-d}^0 int_{t+th}^t x'^T R x', the descriptor identity
+0 = 2 (x^T P2^T + x'^T P3^T)(A x + B K x(t-d) - x'), Jensen's inequality on the double integral
+and P3 = eps P2, Q = P2^-1, congruence diag(Q, Q, Q), Pb = Q^T P Q, Sb = Q^T S Q, Rb = Q^T R Q,
+Y = K Q give, for every vertex A_i::
+
+    Phi_i = [[A_i Q + Q^T A_i^T + Sb - Rb,  Pb - Q + eps Q^T A_i^T,   B Y + Rb ],
+             [*,                          -eps (Q + Q^T) + d^2 Rb,   eps B Y  ],
+             [*,                           *,                        -Sb - Rb ]]  < 0,
+
+with Pb, Sb, Rb > 0 and then K = Y Q^-1.  Solved as a maximum-margin problem (maximise t with
+Phi_i <= -t I, Pb, Sb, Rb >= t I, normalised by Pb, Sb, Rb <= I and ||Q|| <= 1): feasible iff t* > eps_margin.
+The descriptor scalar eps is searched on a grid (the problem is an LMI for fixed eps only).
+
+What the certificate covers (and what not): exponential stability of the *linearised* error
+system for every A0(t) in the polytope spanned by the samples, however fast A0 varies inside it
+(V, Q, Y and eps are common to the vertices and Phi is affine in A), for a *constant* delay d
+(the S-term of V needs d' = 0).  The sampled loop the nodes run holds each command for one tick
+T, so its effective delay is a sawtooth in [d, d + T] (T = 5 ms at 200 Hz); the certificate does
+not cover that variation (the time-varying-delay form, without S, would), which is one more
+reason to use a K designed a little below d_max.  Between samples the curve A0(t)
+may leave the hull; :func:`certificate` therefore re-evaluates Phi(A0(t)) with the solved
+variables on a 4x denser grid (a numerical check, not a proof).  Nonlinear terms (second order
+in e) are not covered: the nonlinear margin is measured by simulation (``margin --sim``).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Sequence
+
+import cvxpy as cp
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from delay_tools.errors import LmiError
+from delay_tools.design.linearization import input_matrix
+
+FloatArray = NDArray[np.float64]
+
+#: Descriptor scalars tried (in this order) at each delay.
+DEFAULT_EPS_GRID: tuple[float, ...] = (0.3, 0.1, 1.0, 3.0, 0.03)
+#: Feasible iff the optimal margin t* exceeds this.
+DEFAULT_EPS_MARGIN = 1e-7
+
+
+class JensenLmiError(ValueError):
+    """Bad arguments to the Jensen LMI tools."""
+
+
+def _check_d(d: float) -> float:
+    d = float(d)
+    if not (math.isfinite(d) and d > 0):
+        raise JensenLmiError(f'd must be a finite number > 0 (s), got {d}')
+    return d
+
+
+def _check_vertices(A0s: ArrayLike) -> FloatArray:
+    arr = np.asarray(A0s, dtype=np.float64)
+    if arr.ndim == 2:
+        arr = arr[None]
+    if arr.ndim != 3 or arr.shape[1] != arr.shape[2] or arr.shape[1] % 2 or arr.shape[0] == 0:
+        raise JensenLmiError(f'A0s must be (N, 2n, 2n) with N >= 1, got shape {arr.shape}')
+    if not np.all(np.isfinite(arr)):
+        raise JensenLmiError('A0s must be finite')
+    return arr
+
+
+def phi_matrix(A: FloatArray, values: dict[str, FloatArray], d: float, eps: float) -> FloatArray:
+    """Phi(A) of the module docstring in numpy for solved ``values`` (Q, Pb, Sb, Rb, Y)."""
+    Q, Pb, Sb, Rb, Y = (values[k] for k in ('Q', 'Pb', 'Sb', 'Rb', 'Y'))
+    B = input_matrix(A.shape[0] // 2)
+    BY = B @ Y
+    r12 = Pb - Q + eps * Q.T @ A.T
+    r13 = BY + Rb
+    Phi = np.block([[A @ Q + Q.T @ A.T + Sb - Rb, r12, r13],
+                    [r12.T, -eps * (Q + Q.T) + d * d * Rb, eps * BY],
+                    [r13.T, (eps * BY).T, -Sb - Rb]])
+    return 0.5 * (Phi + Phi.T)
+
+
+@dataclass(frozen=True)
+class JensenResult:
+    """One solve (or the best over the eps grid) at delay d."""
+
+    d: float                          #: s
+    feasible: bool
+    status: str                       #: solver status of the best eps
+    margin: float | None              #: t* (feasible iff > eps_margin)
+    eps_descriptor: float | None      #: the eps of the best solve
+    K: FloatArray | None              #: Y Q^-1, shape (n, 2n), or None
+    values: dict[str, FloatArray] | None = field(repr=False)
+    solves: int = 1
+    seconds: float = 0.0
+    tried: tuple[dict[str, Any], ...] = ()   #: per eps: status, margin
+
+
+class JensenLmi:
+    """The polytopic Jensen/descriptor LMI, built once as a parametrised cvxpy problem."""
+
+    def __init__(self, A0s: ArrayLike, *, solver: str = 'CLARABEL',
+                 eps_margin: float = DEFAULT_EPS_MARGIN) -> None:
+        self.A0s = _check_vertices(A0s)
+        if solver not in cp.installed_solvers():
+            raise LmiError(f'solver {solver!r} is not installed '
+                                 f'(installed: {cp.installed_solvers()})')
+        if not (math.isfinite(eps_margin) and eps_margin >= 0):
+            raise JensenLmiError(f'eps_margin must be finite and >= 0, got {eps_margin}')
+        self.solver = solver
+        self.eps_margin = float(eps_margin)
+        k = self.A0s.shape[1]
+        n = k // 2
+        B = input_matrix(n)
+        I = np.eye(k)
+        self._d2 = cp.Parameter(nonneg=True, name='d2')
+        self._eps = cp.Parameter(nonneg=True, name='eps')
+        self._v = {'Q': cp.Variable((k, k), name='Q'),
+                   'Pb': cp.Variable((k, k), symmetric=True, name='Pb'),
+                   'Sb': cp.Variable((k, k), symmetric=True, name='Sb'),
+                   'Rb': cp.Variable((k, k), symmetric=True, name='Rb'),
+                   'Y': cp.Variable((n, k), name='Y')}
+        self._t = cp.Variable(name='t')
+        Q, Pb, Sb, Rb, Y = (self._v[k_] for k_ in ('Q', 'Pb', 'Sb', 'Rb', 'Y'))
+        t = self._t
+        cons = [Pb >> t * I, Sb >> t * I, Rb >> t * I, Pb << I, Sb << I, Rb << I,
+                cp.bmat([[I, Q], [Q.T, I]]) >> 0]
+        BY = B @ Y
+        for A in self.A0s:
+            r12 = Pb - Q + self._eps * (Q.T @ A.T)
+            r13 = BY + Rb
+            Phi = cp.bmat([[A @ Q + Q.T @ A.T + Sb - Rb, r12, r13],
+                           [r12.T, -self._eps * (Q + Q.T) + self._d2 * Rb, self._eps * BY],
+                           [r13.T, self._eps * BY.T, -Sb - Rb]])
+            cons.append(0.5 * (Phi + Phi.T) << -t * np.eye(3 * k))
+        self._problem = cp.Problem(cp.Maximize(t), cons)
+
+    @property
+    def n_vertices(self) -> int:
+        return int(self.A0s.shape[0])
+
+    def _solve_once(self, d: float, eps: float) -> tuple[str, float | None, dict | None]:
+        self._d2.value = d * d
+        self._eps.value = float(eps)
+        try:
+            self._problem.solve(solver=self.solver)
+        except cp.error.SolverError as exc:
+            return f'solver_error: {str(exc).splitlines()[0]}', None, None
+        status = str(self._problem.status)
+        tv = self._t.value
+        if status not in ('optimal', 'optimal_inaccurate') or tv is None:
+            return status, None, None
+        return status, float(tv), {k: np.asarray(v.value, dtype=np.float64)
+                                   for k, v in self._v.items()}
+
+    def solve(self, d: float, *, eps_grid: Sequence[float] = DEFAULT_EPS_GRID,
+              stop_at_feasible: bool = True) -> JensenResult:
+        """Best margin over ``eps_grid`` at delay d (stops at the first feasible eps).
+
+        Feasible means t* > eps_margin *and* the LMIs recomputed in numpy at the vertices hold
+        (:func:`certificate`), so a solver's inaccurate point is never reported as certified.
+        """
+        d = _check_d(d)
+        if not eps_grid or any(not (math.isfinite(e) and e > 0) for e in eps_grid):
+            raise JensenLmiError(f'eps_grid must be finite numbers > 0, got {list(eps_grid)}')
+        t0 = time.perf_counter()
+        best: JensenResult | None = None          # best certified solve
+        fallback: JensenResult | None = None      # best margin when none is certified
+        tried = []
+        last_status = 'not solved'
+        for eps in eps_grid:
+            status, margin, values = self._solve_once(d, eps)
+            last_status = status
+            certified = False
+            if margin is not None and values is not None:
+                cand = JensenResult(d, False, status, margin, float(eps), None, values)
+                certified = margin > self.eps_margin and certificate(cand, self.A0s)['ok']
+                if certified and (best is None or margin > (best.margin or -math.inf)):
+                    best = cand
+                elif not certified and (fallback is None or
+                                        margin > (fallback.margin or -math.inf)):
+                    fallback = cand
+            tried.append({'eps_descriptor': float(eps), 'status': status, 'margin': margin,
+                          'certified': certified})
+            if stop_at_feasible and best is not None:
+                break
+        seconds = time.perf_counter() - t0
+        if best is not None:
+            assert best.values is not None
+            K = best.values['Y'] @ np.linalg.inv(best.values['Q'])
+            return JensenResult(d, True, best.status, best.margin, best.eps_descriptor, K,
+                                best.values, len(tried), seconds, tuple(tried))
+        if fallback is not None:
+            return JensenResult(d, False, fallback.status, fallback.margin,
+                                fallback.eps_descriptor, None, fallback.values, len(tried),
+                                seconds, tuple(tried))
+        return JensenResult(d, False, last_status, None, None, None, None, len(tried), seconds,
+                            tuple(tried))
+
+
+def certificate(result: JensenResult, A_check: ArrayLike) -> dict[str, float | bool]:
+    """The LMIs recomputed in numpy from ``result.values`` at the matrices ``A_check`` (the
+    solve's vertices, or a denser sampling of A0(t) to check between them).
+
+    Returns ``phi_max`` (max over A_check of lambda_max(Phi), must be < 0), ``Pb_min``, ``Sb_min``,
+    ``Rb_min`` (smallest eigenvalues, must be > 0), ``Q_sigma_min`` (Q nonsingular) and ``ok``.
+    """
+    if result.values is None or result.eps_descriptor is None:
+        raise JensenLmiError('no solution to check (the LMI was not solved to optimality)')
+    A_arr = _check_vertices(A_check)
+    v = result.values
+    if A_arr.shape[1] != v['Q'].shape[0]:
+        raise JensenLmiError(f'A_check has state dimension {A_arr.shape[1]}, the solution '
+                             f'{v["Q"].shape[0]}')
+    phi_max = max(float(np.linalg.eigvalsh(phi_matrix(A, v, result.d, result.eps_descriptor)
+                                           ).max()) for A in A_arr)
+    mins = {name: float(np.linalg.eigvalsh(0.5 * (v[name] + v[name].T)).min())
+            for name in ('Pb', 'Sb', 'Rb')}
+    q_sigma = float(np.linalg.svd(v['Q'], compute_uv=False).min())
+    ok = phi_max < 0 and min(mins.values()) > 0 and q_sigma > 0
+    return {'phi_max': phi_max, 'Pb_min': mins['Pb'], 'Sb_min': mins['Sb'],
+            'Rb_min': mins['Rb'], 'Q_sigma_min': q_sigma, 'ok': bool(ok)}
+
+
+@dataclass(frozen=True)
+class JensenMaxDelay:
+    """Result of :func:`max_delay`."""
+
+    d_max: float | None       #: largest feasible d found (s), None if not even d_floor is
+    d_infeasible: float | None  #: smallest infeasible d found (s)
+    best: JensenResult | None   #: the solve at d_max
+    solves: int
+    seconds: float
+    capped: bool
+
+
+def max_delay(lmi: JensenLmi, *, start: float = 0.1, cap: float = 5.0, tol: float = 1e-3,
+              eps_grid: Sequence[float] = DEFAULT_EPS_GRID) -> JensenMaxDelay:
+    """Largest d (to ``tol`` s) with the LMI feasible: bracket from ``start`` then bisect."""
+    from delay_tools.lmi.gomez import bracket_and_bisect
+    if not (math.isfinite(tol) and tol > 0):
+        raise JensenLmiError(f'tol must be finite and > 0, got {tol}')
+    t0 = time.perf_counter()
+    solves = 0
+    found: dict[float, JensenResult] = {}
+
+    def ok(d: float) -> bool:
+        nonlocal solves
+        res = lmi.solve(d, eps_grid=eps_grid)
+        solves += res.solves
+        if res.feasible:
+            found[d] = res
+        return res.feasible
+
+    lo, hi, capped = bracket_and_bisect(ok, start=start, cap=cap, tol=tol, floor=tol)
+    best = found.get(lo)
+    return JensenMaxDelay(lo if lo > 0 else None, None if capped else hi, best, solves,
+                          time.perf_counter() - t0, capped)
+
+
+def bahrami_vertices(samples: int, *, params: Any = None,
+                     reference: Callable | None = None) -> FloatArray:
+    """A0(t_i) of the Sec. VI arm along q_r = [sin t, cos 2t] at ``samples`` times per period."""
+    from delay_controller.reference import bahrami_reference
+    from delay_plant import arm2dof
+
+    from delay_tools.design.linearization import error_dynamics_matrices, sample_times
+    return error_dynamics_matrices(params or arm2dof.Arm2DofParams(),
+                                   reference or bahrami_reference, sample_times(samples))

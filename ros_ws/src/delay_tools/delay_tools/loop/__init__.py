@@ -1,0 +1,1 @@
+"""The loop without ROS: delay line, channel models, scenarios, the offline simulator."""

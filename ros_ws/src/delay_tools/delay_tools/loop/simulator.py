@@ -1,0 +1,128 @@
+"""Offline simulator: the ROS graph's scenario without ROS, calling the very same step functions.
+
+Per tick k (t_k = k * period): the plant's state x(t_k) is sampled with stamp t_k; the delay line
+(the relay's core) releases one sample; the law computes the effort for t_k from it; the plant
+integrates over [t_k, t_k+1) with the saturated effort held. Ticks k = 0..N are published and
+commanded; the state is integrated N times. This is exactly what the lockstep graph does.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from delay_controller.factory import make_law, params_with_gains
+from delay_controller.laws import Measurement
+from delay_plant.models import make_model
+from delay_plant.plant import PlantStepper
+from delay_plant.sensor import NoiseSource
+
+from delay_tools.loop.channel import Channel
+from delay_tools.loop.delay_line import DelayLine
+from delay_tools.loop.scenario import Scenario
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """Arrays over ticks k = 0..N (shape (N+1,) or (N+1, n)); times in ns, SI values.
+
+    ``position``/``velocity``: the state sampled at t_k (/joint_states: with sensor noise in the
+    position); ``true_position``: the exact position (/joint_states/true when there is noise); ``applied_effort``: the
+    effort applied over [t_{k-1}, t_k) (zero at k = 0; what /joint_states carries in ``effort``);
+    ``delayed_stamp_ns``/``delayed_position``/``delayed_velocity``: what the relay released at t_k
+    (/joint_states/delayed); ``command``: the law's effort for t_k (/joint_command), unsaturated;
+    ``reference_*``: the reference the law used at t_k (/reference). With a command delay the
+    plant applies the command the command relay released at t_k (``applied_effort`` shows it).
+    """
+
+    joint_names: tuple[str, ...]
+    stamp_ns: NDArray[np.int64]
+    position: FloatArray
+    true_position: FloatArray
+    velocity: FloatArray
+    applied_effort: FloatArray
+    delayed_stamp_ns: NDArray[np.int64]
+    delayed_position: FloatArray
+    delayed_velocity: FloatArray
+    command: FloatArray
+    reference_position: FloatArray
+    reference_velocity: FloatArray
+    reference_acceleration: FloatArray
+
+    @property
+    def tracking_error(self) -> FloatArray:
+        """q(t_k) - q_r(t_k) with the exact q, shape (N+1, n), rad."""
+        return self.true_position - self.reference_position
+
+
+def simulate(scenario: Scenario) -> SimulationResult:
+    """Run ``scenario`` offline and return every signal the graph would publish."""
+    model = make_model(scenario.model, scenario.model_params)
+    stepper = PlantStepper.create(model, rate_hz=scenario.rate_hz, substeps=scenario.substeps,
+                                  effort_limit=scenario.effort_limit)
+    params = dict(scenario.controller_params)
+    if scenario.controller in ('delay_based', 'predictor'):
+        params['rate_hz'] = scenario.rate_hz
+    law_model = model if scenario.controller_model_params is None else \
+        make_model(scenario.model, scenario.law_model_params)
+    if scenario.gains_file:
+        params, _ = params_with_gains(scenario.gains_file, scenario.controller, scenario.model,
+                                      law_model.joint_names, params,
+                                      expected_delay=scenario.delay)
+    law = make_law(scenario.controller, law_model, params)
+    noise = NoiseSource(scenario.noise_model(), len(model.joint_names))
+    channel_model = scenario.channel_model()
+    channel = Channel(channel_model)
+    line: DelayLine[Measurement] = DelayLine(scenario.delay_ns, order=channel_model.order)
+    command_line: DelayLine[np.ndarray] | None = DelayLine(
+        int(round(scenario.command_delay * 1e9))) if scenario.command_delay > 0 else None
+    n = stepper.n_joints
+    steps = scenario.ticks
+    state = np.concatenate((np.asarray(scenario.initial_position, dtype=np.float64),
+                            np.asarray(scenario.initial_velocity, dtype=np.float64)))
+    if state.shape != (2 * n,):
+        raise ValueError(f'initial_position/initial_velocity must have {n} entries each')
+    rows = steps + 1
+    out = {name: np.zeros((rows, n)) for name in (
+        'position', 'true_position', 'velocity', 'applied_effort', 'delayed_position', 'delayed_velocity',
+        'command', 'reference_position', 'reference_velocity', 'reference_acceleration')}
+    stamps = np.zeros(rows, dtype=np.int64)
+    delayed_stamps = np.zeros(rows, dtype=np.int64)
+    applied = np.zeros(n)
+    for k in range(rows):
+        t_ns = k * stepper.period_ns
+        true_position = state[:n].copy()
+        measured = true_position + noise.sample(t_ns * 1e-9) \
+            if noise.model.kind != 'none' else true_position
+        sample = Measurement(t_ns, measured, state[n:].copy())
+        delay_ns = channel.draw()
+        if delay_ns is None:
+            line.note_dropped(t_ns, sample)
+        else:
+            line.push(t_ns, sample, delay_ns)
+        stamp, delayed = line.release(t_ns)
+        command = law.step(t_ns, delayed)
+        stamps[k] = t_ns
+        delayed_stamps[k] = stamp
+        out['position'][k] = sample.position
+        out['true_position'][k] = true_position
+        out['velocity'][k] = sample.velocity
+        out['applied_effort'][k] = applied
+        out['delayed_position'][k] = delayed.position
+        out['delayed_velocity'][k] = delayed.velocity
+        out['command'][k] = command.effort
+        out['reference_position'][k] = command.reference.position
+        out['reference_velocity'][k] = command.reference.velocity
+        out['reference_acceleration'][k] = command.reference.acceleration
+        effort = command.effort
+        if command_line is not None:
+            effort = command_line.push_and_release(t_ns, command.effort)[1]
+        if k < steps:
+            applied = stepper.saturate(effort)
+            state = stepper.step(t_ns, state, applied)
+    return SimulationResult(joint_names=tuple(model.joint_names), stamp_ns=stamps,
+                            delayed_stamp_ns=delayed_stamps, **out)
