@@ -37,20 +37,42 @@ unset _ROS_WHEELS_BOOTSTRAP_COMPLETE LD_LIBRARY_PATH || true
 mkdir -p "$VENV"
 exec {SETUP_LOCK}>"$VENV.lock"
 flock "$SETUP_LOCK"
+# The installers' own output goes to a log under .venv; a few lines here say what happens, and
+# the log's tail is printed only if something fails.
+LOG="$VENV/setup.log"
+setup_step() {   # setup_step "what it does" command...: one progress line, output to $LOG
+    local what="$1"; shift
+    printf 'setup: %s ...' "$what" >&2
+    local t0=$SECONDS
+    if "$@" >>"$LOG" 2>&1; then
+        printf ' done (%d s)\n' "$((SECONDS - t0))" >&2
+    else
+        printf ' FAILED\n' >&2
+        echo "setup: the last lines of $LOG:" >&2
+        tail -n 40 "$LOG" >&2
+        return 1
+    fi
+}
 if [ ! -x "$VENV/bin/python" ]; then
     py="$(pick_python)"
-    echo "setup: creating $VENV with $py" >&2
-    "$py" -m venv "$VENV"
+    : >"$LOG"
+    echo "setup: first use: creating the virtual environment $VENV (Python: $py)" >&2
+    setup_step "creating the venv" "$py" -m venv "$VENV"
 fi
 if [ ! -f "$STAMP" ] || [ "$(cat "$STAMP")" != "$want" ]; then
-    echo "setup: installing pinned requirements into $VENV (first use or requirements changed)" >&2
-    "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check \
+    started=$SECONDS
+    echo "setup: installing the pinned requirements and the three packages into $VENV" \
+         "(first use or requirements changed; full log: $LOG)" >&2
+    setup_step "installing requirements.txt (pinned by constraints.txt)" \
+        "$VENV/bin/python" -m pip install --disable-pip-version-check --no-input \
         -r "$ROOT/requirements.txt" -c "$ROOT/constraints.txt"
-    "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check --no-deps \
+    setup_step "installing delay_plant, delay_controller, delay_tools (editable)" \
+        "$VENV/bin/python" -m pip install --disable-pip-version-check --no-input --no-deps \
         --no-build-isolation \
         -e "$ROOT/ros_ws/src/delay_plant" -e "$ROOT/ros_ws/src/delay_controller" \
         -e "$ROOT/ros_ws/src/delay_tools"
     echo "$want" > "$STAMP"
+    echo "setup: ready in $((SECONDS - started)) s" >&2
 fi
 flock -u "$SETUP_LOCK"
 
