@@ -9,7 +9,7 @@ import os
 # start extra runs use ROS_DOMAIN_ID + 1 .. + 15. A user-chosen ROS_DOMAIN_ID is kept as the base.
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 if 'ROS_DOMAIN_ID' not in os.environ:
-    from delay_plant.ros_common import reserve_domain_ids
+    from delay_tools.launch.domains import reserve_domain_ids
     os.environ['ROS_DOMAIN_ID'] = str(reserve_domain_ids(16, first=32, last=223))
 
 import ctypes  # noqa: E402

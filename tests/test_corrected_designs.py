@@ -242,7 +242,7 @@ def test_cli_jensen_max_delay_json_contract() -> None:
 
 def test_launcher_flattens_a_gain_matrix_for_the_node(tmp_path: Path) -> None:
     from delay_tools.errors import ScenarioError
-    from delay_tools.launch.launcher import node_parameters
+    from delay_tools.launch.parameters import node_parameters
     K = [[-1.0, 0.0, -2.0, 0.0], [0.5, -3.0, 0.0, -4.0]]
     params = node_parameters(Scenario(controller='joint_feedforward',
                                       controller_params={'K': K}), tmp_path / 'bag')

@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from delay_tools.launch.launcher import NODE_MODULES, child_environment, node_parameters, \
-    write_params_file
+from delay_tools.launch.launcher import NODE_MODULES, child_environment
+from delay_tools.launch.parameters import node_parameters, write_params_file
 from delay_tools.loop.scenario import Scenario
 
 pytestmark = [pytest.mark.multiprocess, pytest.mark.slow, pytest.mark.timeout(400)]

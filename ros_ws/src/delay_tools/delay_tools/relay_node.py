@@ -25,9 +25,24 @@ from delay_plant.ros_common import diagnostic_array, loop_qos, ns_from_stamp, \
     set_ros_environment_defaults, steady_clock
 
 from delay_tools.bags.cdr import has_header_first, header_stamp_ns, import_message_type
-from delay_tools.loop.channel import Channel, ChannelModel
+from delay_tools.loop.channel import CHANNEL_PARAMETERS, Channel, ChannelParameter, \
+    channel_model_from_ros
 from delay_tools.loop.delay_line import DelayLine
 from delay_tools.errors import RelayError
+
+
+def channel_descriptor(parameter: ChannelParameter) -> ParameterDescriptor:
+    """The read-only ROS descriptor of one channel parameter (description and range)."""
+    descriptor = ParameterDescriptor(description=parameter.ros_description, read_only=True)
+    if parameter.range is not None:
+        low, high = parameter.range
+        if parameter.type is int:
+            descriptor.integer_range = [IntegerRange(from_value=int(low), to_value=int(high),
+                                                     step=1)]
+        else:
+            descriptor.floating_point_range = [
+                FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)]
+    return descriptor
 
 
 class RelayNode(Node):
@@ -41,43 +56,13 @@ class RelayNode(Node):
             description='topic the delayed messages are published on', read_only=True))
         self.declare_parameter('message_type', 'sensor_msgs/msg/JointState', ParameterDescriptor(
             description='message type (pkg/msg/Type) with a std_msgs/Header first', read_only=True))
-        self.declare_parameter('delay', 0.1, ParameterDescriptor(
-            description='constant delay d, s, from header.stamp', read_only=True,
-            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=3600.0, step=0.0)]))
         self.declare_parameter('mode', 'lockstep', ParameterDescriptor(
             description='lockstep (one output per input) or realtime (release on /clock)',
             read_only=True))
         self.declare_parameter('qos_depth', 1000, ParameterDescriptor(
             description='history depth of both topics', read_only=True))
-        defaults = ChannelModel()
-        channel_params = {
-            'channel': ('constant', 'delay model: constant, uniform (delay +- jitter) or gamma'),
-            'jitter': (defaults.jitter, 'uniform: half-width around delay, s'),
-            'delay_min': (defaults.delay_min, 'lower clip of a time-varying delay, s'),
-            'delay_max': (-1.0, 'upper clip of a time-varying delay, s (< 0: none)'),
-            'gamma_shape': (defaults.gamma_shape, 'gamma: shape k (mean = delay)'),
-            'dropout': ('none', 'none, bernoulli or gilbert_elliott'),
-            'drop_probability': (defaults.drop_probability, 'bernoulli: loss probability'),
-            'p_good_to_bad': (defaults.p_good_to_bad, 'gilbert_elliott: P(good -> bad) per sample'),
-            'p_bad_to_good': (defaults.p_bad_to_good, 'gilbert_elliott: P(bad -> good) per sample'),
-            'loss_good': (defaults.loss_good, 'gilbert_elliott: loss probability when good'),
-            'loss_bad': (defaults.loss_bad, 'gilbert_elliott: loss probability when bad'),
-            'order': ('stamp', 'stamp (never release an older sample) or overtake'),
-            'seed': (0, 'seed of the channel\'s random generator (recorded in the manifest)'),
-        }
-        ranges = {'jitter': (0.0, 3600.0), 'delay_min': (0.0, 3600.0), 'delay_max': (-1.0, 3600.0),
-                  'gamma_shape': (1e-6, 1e6), 'drop_probability': (0.0, 1.0),
-                  'p_good_to_bad': (0.0, 1.0), 'p_bad_to_good': (0.0, 1.0),
-                  'loss_good': (0.0, 1.0), 'loss_bad': (0.0, 1.0)}
-        for name, (default, description) in channel_params.items():
-            descriptor = ParameterDescriptor(description=description, read_only=True)
-            if name in ranges:
-                low, high = ranges[name]
-                descriptor.floating_point_range = [
-                    FloatingPointRange(from_value=low, to_value=high, step=0.0)]
-            elif name == 'seed':
-                descriptor.integer_range = [IntegerRange(from_value=0, to_value=2**31 - 1, step=1)]
-            self.declare_parameter(name, default, descriptor)
+        for parameter in CHANNEL_PARAMETERS:
+            self.declare_parameter(parameter.name, parameter.default, channel_descriptor(parameter))
         gp = self.get_parameter
         self.mode = str(gp('mode').value)
         if self.mode not in ('lockstep', 'realtime'):
@@ -90,13 +75,8 @@ class RelayNode(Node):
         if not has_header_first(msg_class):
             raise RelayError(f'parameter message_type: {msg_type_name} has no std_msgs/Header '
                              'as its first field, so it carries no stamp to delay from')
-        values = {name: gp(name).value for name in channel_params}
-        delay_max = float(values.pop('delay_max'))
-        kind = str(values.pop('channel'))
-        self.model = ChannelModel(kind=kind, delay=delay,
-                                  delay_max=delay_max if delay_max >= 0 else float('inf'),
-                                  **{k: (int(v) if k == 'seed' else v if isinstance(v, str)
-                                         else float(v)) for k, v in values.items()})
+        self.model = channel_model_from_ros(
+            {p.name: gp(p.name).value for p in CHANNEL_PARAMETERS})
         self.channel = Channel(self.model)
         self.line: DelayLine[bytes] = DelayLine(int(round(delay * 1e9)), order=self.model.order)
         self.relayed = 0

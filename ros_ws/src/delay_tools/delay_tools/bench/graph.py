@@ -48,7 +48,7 @@ def inprocess_graph(steps: int, *, record: bool = False) -> float:
     from delay_controller.controller_node import ControllerNode
     from delay_plant.plant_node import PlantNode
 
-    from delay_tools.launch.launcher import node_parameters
+    from delay_tools.launch.parameters import node_parameters
     from delay_tools.recorder_node import RecorderNode
     from delay_tools.relay_node import RelayNode
     classes = {'plant': PlantNode, 'relay': RelayNode, 'controller': ControllerNode,
@@ -150,9 +150,8 @@ def offline(steps: int) -> float:
 def bench_main(args: Any) -> int:
     """Run every measurement ``repeats`` times, interleaved; print medians and ratios."""
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    if 'ROS_DOMAIN_ID' not in os.environ:
-        from delay_plant.ros_common import reserve_domain_ids
-        os.environ['ROS_DOMAIN_ID'] = str(reserve_domain_ids(1))
+    from delay_tools.launch.domains import ensure_domain_id
+    ensure_domain_id()
     cases: dict[str, Callable[[int], float]] = {
         'inprocess_graph': inprocess_graph,
         'inprocess_floor': inprocess_floor,

@@ -15,8 +15,8 @@ Dropout: ``none``; ``bernoulli`` (each sample lost with probability ``drop_proba
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
-from typing import Any
+from dataclasses import asdict, dataclass, field
+from typing import Any, Mapping
 
 import numpy as np
 
@@ -28,23 +28,131 @@ ORDER_POLICIES = ('stamp', 'overtake')
 
 
 @dataclass(frozen=True)
-class ChannelModel:
-    """Parameters of a channel (delays in s, probabilities in [0, 1])."""
+class ChannelParameter:
+    """One parameter of the channel model, declared once for the relay, the CLI and the launcher.
 
-    kind: str = 'constant'
-    delay: float = 0.1
-    jitter: float = 0.0
-    delay_min: float = 0.0
-    delay_max: float = float('inf')
-    gamma_shape: float = 2.0
-    dropout: str = 'none'
-    drop_probability: float = 0.0
-    p_good_to_bad: float = 0.0
-    p_bad_to_good: float = 1.0
-    loss_good: float = 0.0
-    loss_bad: float = 1.0
-    order: str = 'stamp'
-    seed: int = 0
+    Attributes:
+        name: the relay's ROS parameter name; the command-line option is ``--`` + ``name`` with
+            dashes (``delay_min`` -> ``--delay-min``).
+        field: the :class:`ChannelModel` field (and the key in a scenario's ``channel`` mapping).
+        type: ``float``, ``int`` or ``str``.
+        default: the ROS parameter's default (the model's default through :meth:`to_model`).
+        unit: SI unit of the value (``s``), ``1`` for a probability, ``''`` for names and counts.
+        description: what the parameter does (the relay's descriptor and the CLI's help).
+        range: inclusive [low, high] of the ROS value, or None (names).
+        choices: the allowed names of a ``str`` parameter, or None.
+        none_below_zero: as a ROS value, anything < 0 means "no bound" (the model's ``inf``).
+        option: the CLI has an option of its own for it (the rest go through ``--channel-param``).
+    """
+
+    name: str
+    field: str
+    type: type
+    default: float | int | str
+    unit: str
+    description: str
+    range: tuple[float, float] | None = None
+    choices: tuple[str, ...] | None = None
+    none_below_zero: bool = False
+    option: bool = False
+
+    def to_model(self, value: Any) -> Any:
+        """A ROS value as the :class:`ChannelModel` field's value (e.g. -1 s -> inf)."""
+        if self.type is str:
+            return str(value)
+        if self.type is int:
+            return int(value)
+        value = float(value)
+        return float('inf') if self.none_below_zero and value < 0 else value
+
+    def to_ros(self, value: Any) -> float | int | str:
+        """A :class:`ChannelModel` field's value as the ROS value (e.g. inf or None -> -1 s)."""
+        if self.type is str:
+            return value if isinstance(value, str) else str(value)
+        if self.type is int:
+            return int(value)
+        if self.none_below_zero and (value is None or not np.isfinite(value)):
+            return -1.0
+        return float(value)
+
+    @property
+    def ros_description(self) -> str:
+        """The relay's parameter description: description, unit, and the "< 0: none" rule."""
+        text = self.description if self.unit in ('', '1') else f'{self.description}, {self.unit}'
+        return text + (' (< 0: none)' if self.none_below_zero else '')
+
+
+_PROBABILITY = (0.0, 1.0)
+_SECONDS = (0.0, 3600.0)
+
+#: The channel model's parameters, in the relay's declaration order.
+CHANNEL_PARAMETERS: tuple[ChannelParameter, ...] = (
+    ChannelParameter('delay', 'delay', float, 0.1, 's',
+                     'constant delay d from header.stamp (the mean of a varying delay)',
+                     _SECONDS),
+    ChannelParameter('channel', 'kind', str, 'constant', '',
+                     'delay model: constant (d), uniform (d +- jitter) or gamma (mean d)',
+                     choices=DELAY_KINDS, option=True),
+    ChannelParameter('jitter', 'jitter', float, 0.0, 's', 'uniform: half-width around d',
+                     _SECONDS, option=True),
+    ChannelParameter('delay_min', 'delay_min', float, 0.0, 's',
+                     'lower clip of a time-varying delay', _SECONDS, option=True),
+    ChannelParameter('delay_max', 'delay_max', float, -1.0, 's',
+                     'upper clip of a time-varying delay', (-1.0, 3600.0), none_below_zero=True,
+                     option=True),
+    ChannelParameter('gamma_shape', 'gamma_shape', float, 2.0, '', 'gamma: shape k (mean = d)',
+                     (1e-6, 1e6), option=True),
+    ChannelParameter('dropout', 'dropout', str, 'none', '',
+                     'sample loss model: none, bernoulli or gilbert_elliott',
+                     choices=DROPOUT_KINDS, option=True),
+    ChannelParameter('drop_probability', 'drop_probability', float, 0.0, '1',
+                     'bernoulli: loss probability', _PROBABILITY, option=True),
+    ChannelParameter('p_good_to_bad', 'p_good_to_bad', float, 0.0, '1',
+                     'gilbert_elliott: P(good -> bad) per sample', _PROBABILITY),
+    ChannelParameter('p_bad_to_good', 'p_bad_to_good', float, 1.0, '1',
+                     'gilbert_elliott: P(bad -> good) per sample', _PROBABILITY),
+    ChannelParameter('loss_good', 'loss_good', float, 0.0, '1',
+                     'gilbert_elliott: loss probability when good', _PROBABILITY),
+    ChannelParameter('loss_bad', 'loss_bad', float, 1.0, '1',
+                     'gilbert_elliott: loss probability when bad', _PROBABILITY),
+    ChannelParameter('order', 'order', str, 'stamp', '',
+                     'stamp (never release an older sample) or overtake (allow it)',
+                     choices=ORDER_POLICIES, option=True),
+    ChannelParameter('seed', 'seed', int, 0, '',
+                     "seed of the channel's random generator (recorded in the manifest)",
+                     (0, 2**31 - 1), option=True),
+)
+
+_BY_FIELD = {p.field: p for p in CHANNEL_PARAMETERS}
+
+
+def _default(name: str) -> Any:
+    """The dataclass field of ``name`` with its default from :data:`CHANNEL_PARAMETERS`."""
+    parameter = _BY_FIELD[name]
+    return field(default=parameter.to_model(parameter.default))
+
+
+@dataclass(frozen=True)
+class ChannelModel:
+    """Parameters of a channel (delays in s, probabilities in [0, 1]).
+
+    Every field and its default is declared in :data:`CHANNEL_PARAMETERS`.
+    """
+
+    kind: str = _default('kind')
+    delay: float = _default('delay')
+    jitter: float = _default('jitter')
+    delay_min: float = _default('delay_min')
+    delay_max: float = _default('delay_max')
+    gamma_shape: float = _default('gamma_shape')
+    dropout: str = _default('dropout')
+    drop_probability: float = _default('drop_probability')
+    p_good_to_bad: float = _default('p_good_to_bad')
+    p_bad_to_good: float = _default('p_bad_to_good')
+    loss_good: float = _default('loss_good')
+    loss_bad: float = _default('loss_bad')
+    order: str = _default('order')
+    seed: int = _default('seed')
 
     def __post_init__(self) -> None:
         if self.kind not in DELAY_KINDS:
@@ -127,3 +235,20 @@ class Channel:
             return None
         return int(round(delay * 1e9))
 
+
+
+def channel_ros_parameters(model: ChannelModel) -> dict[str, float | int | str]:
+    """The relay's ROS parameters (name -> value) that describe ``model``, its delay included."""
+    return {p.name: p.to_ros(getattr(model, p.field)) for p in CHANNEL_PARAMETERS}
+
+
+def channel_model_from_ros(values: Mapping[str, Any]) -> ChannelModel:
+    """The :class:`ChannelModel` of the relay's ROS parameter values (name -> value).
+
+    Names missing from ``values`` take the model's default.
+
+    Raises:
+        RelayError: a value is out of its range (see :class:`ChannelModel`).
+    """
+    return ChannelModel(**{p.field: p.to_model(values[p.name]) for p in CHANNEL_PARAMETERS
+                           if p.name in values})

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
-from typing import Any
+from typing import Any, Mapping
 
 import yaml
 
@@ -164,3 +164,52 @@ class Scenario:
         except yaml.YAMLError as exc:
             raise ScenarioError(f'scenario file {path} is not valid YAML: {exc}') from None
         return cls.from_dict(data or {}, source=str(path))
+
+
+def default_scenario() -> Scenario:
+    """The default experiment, from the package's ``config/default.yaml``."""
+    from importlib.resources import files
+    return Scenario.from_yaml(Path(str(files('delay_tools') / 'config' / 'default.yaml')))
+
+
+def override_scenario(scenario: Scenario, *, duration: float | None = None,
+                      delay: float | None = None, rate_hz: float | None = None,
+                      controller: str | None = None, model: str | None = None,
+                      gains_file: str | None = None, command_delay: float | None = None,
+                      controller_params: Mapping[str, Any] | None = None,
+                      channel: Mapping[str, Any] | None = None) -> Scenario:
+    """``scenario`` with the values a user gave (on the command line) applied; None = keep.
+
+    Args:
+        duration: simulated time, s.
+        delay: measurement delay d, s.
+        rate_hz: control rate, Hz.
+        controller: control law name. A different law drops the scenario's own
+            ``controller_params`` (its gains belong to its law) and keeps only the given ones.
+        model: plant model name.
+        gains_file: gains file the law takes its gains from.
+        command_delay: constant delay of the command relay, s.
+        controller_params: law parameters that update the scenario's (e.g. ``kp`` per joint).
+        channel: entries that update the scenario's ``channel`` mapping (keys as in
+            :class:`delay_tools.loop.channel.ChannelModel`: ``kind``, ``jitter``, ...).
+
+    Raises:
+        ScenarioError: a value is bad, including the resulting channel model.
+    """
+    given = dict(controller_params or {})
+    params = {**scenario.controller_params, **given}
+    changes: dict[str, Any] = {'controller_params': params,
+                               'channel': {**scenario.channel, **(channel or {})}}
+    for name, value in (('duration', duration), ('delay', delay), ('rate_hz', rate_hz),
+                        ('command_delay', command_delay), ('gains_file', gains_file),
+                        ('model', model)):
+        if value is not None:
+            changes[name] = value
+    if controller is not None and controller != scenario.controller:
+        changes['controller'] = controller
+        # the scenario's gains belong to its own law; keep only what was given here
+        changes['controller_params'] = {k: v for k, v in params.items()
+                                        if k not in scenario.controller_params}
+    result = scenario.replace(**changes)
+    result.channel_model()
+    return result

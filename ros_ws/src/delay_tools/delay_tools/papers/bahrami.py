@@ -155,7 +155,7 @@ def experiment(out_dir: Path, gains: str, *, overwrite: bool,
                corrected: dict[str, Any] | None = None) -> dict[str, Any]:
     """The ROS graph runs and the figures (``corrected``: :func:`corrected_results`, adds the
     Jensen K at its design delay and the spectral K at 0.43 s, both law joint_feedforward)."""
-    from delay_tools.launch.launcher import default_scenario
+    from delay_tools.loop.scenario import default_scenario
     from delay_tools.loop.scenario import Scenario
     runs = {
         'fig3_computed_torque_d0.1': default_scenario(),

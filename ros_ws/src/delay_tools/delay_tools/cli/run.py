@@ -1,0 +1,100 @@
+"""``python -m delay_tools run``: one experiment through the ROS graph, recorded and summarised."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+from pathlib import Path
+from typing import Sequence
+
+from delay_tools.cli.options import CONTROLLER_CHOICES, MODEL_CHOICES, add_channel_arguments, \
+    channel_options, given, per_joint
+from delay_tools.errors import DelayToolsError
+from delay_tools.launch.launcher import check_scenario, child_environment, default_bag_path, \
+    launch
+from delay_tools.loop.scenario import Scenario, default_scenario, override_scenario
+
+
+def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """The ``run`` subcommand's parser."""
+    p = sub.add_parser('run', help='run one experiment through the ROS graph and record it',
+                       description='Start recorder, relay, controller and plant as separate '
+                       'processes (lockstep), record a rosbag2 MCAP bag, print a summary.')
+    p.add_argument('--scenario', help='scenario YAML (default: the built-in default experiment)')
+    p.add_argument('--duration', type=float, help='simulated time, s (default 10)')
+    p.add_argument('--delay', type=float, help='measurement delay d, s (default 0.1)')
+    p.add_argument('--rate', type=float, help='control rate, Hz (default 1000)')
+    p.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep',
+                   help='lockstep (deterministic, default) or realtime (wall-clock timer, ZOH, '
+                   'watchdog)')
+    p.add_argument('--controller', choices=CONTROLLER_CHOICES,
+                   help='control law (default from the scenario: computed_torque)')
+    p.add_argument('--model', choices=MODEL_CHOICES,
+                   help='plant model (default from the scenario: arm2dof)')
+    p.add_argument('--gains', help='gains file the law takes its gains from (from the LMI tools)')
+    p.add_argument('--kp', help='computed_torque kp, 1/s^2: one value or comma-separated per joint')
+    p.add_argument('--kd', help='computed_torque kd, 1/s: one value or comma-separated per joint')
+    p.add_argument('--reference-time', choices=('now', 'stamp'),
+                   help="compare the delayed measurement with q_r 'now' (standard) or at its stamp")
+    add_channel_arguments(p)
+    p.add_argument('--out', help='bag directory to create (default runs/<time>_<controller>_d<d>)')
+    p.add_argument('--overwrite', action='store_true', help='replace an existing bag directory')
+    p.add_argument('--json', action='store_true', help='print the summary as one JSON object')
+    p.add_argument('--no-analysis', action='store_true',
+                   help='skip the analysis report (<bag>_analysis/report.md + plots) at the end')
+    return p
+
+
+def _write_report(bag: Path) -> tuple[str, dict | None]:
+    """Analyse ``bag`` and write its report beside it; (report path, verdict)."""
+    from delay_tools.analysis.analyze import analyze_bag
+    from delay_tools.cli.analyze import report_dir, write_report  # -> analysis.report once moved
+    analysis = analyze_bag(bag)
+    report = write_report(analysis, report_dir(bag))
+    return str(report), analysis.summary.get('verdict')
+
+
+def main(argv: Sequence[str] | None, *, parser: argparse.ArgumentParser) -> int:
+    """``python -m delay_tools run``: see ``--help``. Exit 0 ok, 1 a node failed, 2 bad input."""
+    from delay_tools.analysis.summary import format_summary, summarize
+    args = parser.parse_args(argv)
+    # SIGTERM (a CI job's stop, `kill`) stops the nodes like Ctrl-C instead of orphaning them.
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
+    try:
+        scenario = Scenario.from_yaml(args.scenario) if args.scenario else default_scenario()
+        scenario = override_scenario(
+            scenario, controller_params=given(kp=per_joint(args.kp), kd=per_joint(args.kd),
+                                              reference_time=args.reference_time),
+            channel=channel_options(args), duration=args.duration, delay=args.delay,
+            rate_hz=args.rate, controller=args.controller, model=args.model,
+            gains_file=args.gains, command_delay=args.command_delay)
+        # Validate everything offline before starting processes.
+        check_scenario(scenario)
+        bag = Path(args.out) if args.out else default_bag_path(scenario)
+        print(f'launcher: {args.mode} {scenario.controller} at d = {scenario.delay:g} s for '
+              f'{scenario.duration:g} s (ROS_DOMAIN_ID={child_environment()["ROS_DOMAIN_ID"]}) '
+              f'-> {bag}', file=sys.stderr)
+        result = launch(scenario, bag, overwrite=args.overwrite, mode=args.mode)
+    except (DelayToolsError, ValueError) as exc:
+        print(f'run: {exc}', file=sys.stderr)
+        return 2
+    if not result.ok:
+        print(f'run: failed ({result.failed or "a node failed"}), exit codes '
+              f'{result.returncodes}', file=sys.stderr)
+        return 1
+    summary = summarize(bag)
+    summary['launch_wall_seconds'] = result.wall_seconds
+    if not args.no_analysis:
+        # The run ends with the analysis of the bag it just wrote: report and plots beside it.
+        summary['report'], summary['verdict'] = _write_report(bag)
+    if args.json:
+        print(json.dumps(summary, sort_keys=True))
+    else:
+        print(format_summary(summary))
+        if 'report' in summary:
+            verdict = summary['verdict'] or {}
+            print(f"verdict: {verdict.get('verdict')} ({verdict.get('reason')})")
+            print(f"report: {summary['report']}")
+    return 0

@@ -1,0 +1,58 @@
+"""``python -m delay_tools sim``: a scenario offline (no ROS), the same step functions."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from delay_tools.cli.options import CONTROLLER_CHOICES, MODEL_CHOICES, add_channel_arguments, \
+    channel_options
+from delay_tools.errors import DelayToolsError
+from delay_tools.loop.scenario import Scenario, default_scenario, override_scenario
+
+
+def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """The ``sim`` subcommand's parser."""
+    p = sub.add_parser('sim', help='run a scenario offline (no ROS), same step functions',
+                       description='Offline simulation of a scenario; prints the tracking summary.')
+    p.add_argument('--scenario', help='scenario YAML')
+    p.add_argument('--duration', type=float, help='simulated time, s')
+    p.add_argument('--delay', type=float, help='measurement delay d, s')
+    p.add_argument('--controller', choices=CONTROLLER_CHOICES,
+                   help='control law (default from the scenario)')
+    p.add_argument('--model', choices=MODEL_CHOICES, help='plant model')
+    p.add_argument('--gains', help='gains file the law takes its gains from')
+    add_channel_arguments(p)
+    p.add_argument('--json', action='store_true', help='print one JSON object')
+    return p
+
+
+def main(args: argparse.Namespace) -> int:
+    """``python -m delay_tools sim``: see ``--help``. Exit 0 ok, 2 bad input."""
+    import numpy as np
+
+    from delay_tools.loop.simulator import simulate
+    try:
+        scenario = Scenario.from_yaml(args.scenario) if args.scenario else default_scenario()
+        scenario = override_scenario(
+            scenario, duration=args.duration, delay=args.delay, channel=channel_options(args),
+            command_delay=args.command_delay, controller=args.controller, model=args.model,
+            gains_file=args.gains)
+        result = simulate(scenario)
+    except (DelayToolsError, ValueError) as exc:
+        print(f'sim: {exc}', file=sys.stderr)
+        return 2
+    err = result.tracking_error
+    joints = {name: {'rms_error': float(np.sqrt(np.mean(err[:, j] ** 2))),
+                     'max_error': float(np.max(np.abs(err[:, j]))),
+                     'effort_peak': float(np.max(np.abs(result.applied_effort[:, j])))}
+              for j, name in enumerate(result.joint_names)}
+    out = {'scenario': scenario.to_dict(), 'joints': joints, 'ticks': len(result.stamp_ns)}
+    if args.json:
+        print(json.dumps(out, sort_keys=True))
+    else:
+        for name, row in joints.items():
+            print(f"{name}: rms {row['rms_error']:.5f} rad, max {row['max_error']:.5f} rad, "
+                  f"peak effort {row['effort_peak']:.3f}")
+    return 0
