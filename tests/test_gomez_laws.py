@@ -6,9 +6,11 @@ import numpy as np
 import pytest
 
 from delay_controller.errors import LawError
-from delay_controller.gomez_laws import (
-    StampedHistory, TrapezoidalProfile, delay_based_voltage, delay_steps, pd_voltage,
-    tracking_error)
+from delay_controller.history import StampedHistory, delay_steps
+from delay_controller.laws.base import tracking_error
+from delay_controller.laws.delay_based import delay_based_voltage_paper as delay_based_voltage
+from delay_controller.laws.pd import pd_voltage_paper as pd_voltage
+from delay_controller.references import TrapezoidalProfile
 from delay_plant.integrator import rk4_step
 from delay_plant.motor_joints import (
     PUMA_DELAY, PUMA_GAINS, feedforward_voltage, make_motor_joints)

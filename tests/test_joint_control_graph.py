@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from delay_controller.errors import LawError
-from delay_controller.factory import make_law
+from delay_controller.registry import make_law
 from delay_plant.models import make_model
 from delay_tools.loop.scenario import Scenario
 from delay_tools.bags.signals import load_signals

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from delay_controller.errors import LawError
-from delay_controller.factory import make_law
-from delay_controller.laws import Measurement
-from delay_controller.reference import bahrami_reference
+from delay_controller.laws.base import Measurement
+from delay_controller.references import bahrami_reference
+from delay_controller.registry import make_law
 from delay_plant import arm2dof
 from delay_plant.models import make_model
 from delay_tools.loop.scenario import Scenario

@@ -8,14 +8,10 @@ import numpy as np
 import pytest
 
 from delay_controller.errors import LawError
-from delay_controller.laws import Measurement
-from delay_controller.nonminimal_law import (
-    NonminimalLmiLaw,
-    generalized_position,
-    make_nonminimal_law,
-    make_predictor_law,
-)
-from delay_controller.reference import bahrami_reference
+from delay_controller.laws.base import Measurement
+from delay_controller.laws.lmi_nonminimal import NonminimalLmiLaw, generalized_position
+from delay_controller.references import bahrami_reference
+from delay_controller.registry import make_nonminimal_law, make_predictor_law
 from delay_plant import arm2dof
 from delay_plant.integrator import rk4_step
 from delay_plant.models import Arm2DofPlant

@@ -32,35 +32,11 @@ from delay_plant.ros_common import diagnostic_array, loop_qos, ns_from_stamp, \
     stamp_from_ns, steady_clock
 
 from .errors import ControllerError, GainsError, LawError
-from .factory import LAW_FACTORIES, law_defaults, make_law, params_with_gains
-from .laws import Command, Measurement
+from .laws.base import Command, Measurement
+from .registry import LAWS, law_defaults, law_names, make_law, parameter_table, params_with_gains
 
-
-#: The law parameters the node declares: name -> (type, description with unit).
-LAW_PARAMETER_DOCS: dict[str, tuple[str, str]] = {
-    'kp': ('list', 'computed_torque: 1/s^2; pd: V/rad; per joint'),
-    'kd': ('list', 'computed_torque: 1/s; pd: V s/rad; per joint'),
-    'k1': ('list', 'delay_based: gain on e(t), V/rad, per joint'),
-    'k2': ('list', 'delay_based: gain on e(t - h), V/rad, per joint'),
-    'h': ('float', 'delay_based: intentional delay, s (a multiple of the period)'),
-    'rate_hz': ('float', 'delay_based: sample rate of the measurements, Hz'),
-    'reference': ('str', 'reference trajectory: bahrami ([sin t, cos 2t] rad) or trapezoid'),
-    'reference_time': ('str', "computed_torque: compare the measurement with q_r 'now' "
-                              "(standard controller) or at its 'stamp'"),
-    'trajectory_start': ('list', 'trapezoid: start positions, rad'),
-    'trajectory_goal': ('list', 'trapezoid: goal positions, rad'),
-    'trajectory_v_max': ('list', 'trapezoid: cruise speed, rad/s'),
-    'trajectory_a_max': ('list', 'trapezoid: acceleration, rad/s^2'),
-    'trajectory_t_start': ('float', 'trapezoid: start time of the motion, s'),
-    'K': ('list', 'lmi_nonminimal: gain K (m x 2m row-major, or [-kp, -kd]); joint_feedforward: '
-                  'gain K (n x 2n row-major, [-kp, -kd] or [-kp_1..-kp_n, -kd_1..-kd_n]); '
-                  'u = K e, so a stabilising K is negative'),
-    'variant': ('str', "lmi_nonminimal: non-minimal model variant, '3d' or 'planar'"),
-    'inertia_fill': ('str', "lmi_nonminimal: link inertia tensors, 'isotropic' or 'zz'"),
-    'delay': ('float', 'predictor: the measurement delay it predicts over, s (< 0: from stamps)'),
-    'effort_limit': ('list', 'predictor: the plant\'s effort limits it replays, N m'),
-    'prediction_stride': ('float', 'predictor: ticks per RK4 prediction step'),
-}
+#: The unset value of a law parameter of each type (the law's default then applies).
+_UNSET: dict[str, Any] = {'float_list': [float('nan')], 'float': float('nan'), 'str': ''}
 
 
 #: |q| or |qd| above this (rad, rad/s) is not a measurement but corruption.
@@ -103,16 +79,17 @@ class ControllerNode(Node):
         super().__init__('controller', **kwargs)
         ro = {'read_only': True}
         self.declare_parameter('controller', 'computed_torque', ParameterDescriptor(
-            description='control law: computed_torque', **ro))
+            description='control law: ' + ', '.join(law_names()), **ro))
         self.declare_parameter('model', 'arm2dof', ParameterDescriptor(
             description='the model the law is built on', **ro))
         self.declare_parameter('mode', 'lockstep', ParameterDescriptor(
             description='lockstep (pair the n-th delayed sample with the n-th tick) or realtime',
             **ro))
-        for name, (kind, description) in LAW_PARAMETER_DOCS.items():
-            unset: Any = {'list': [float('nan')], 'float': float('nan'), 'str': ''}[kind]
-            self.declare_parameter(name, unset, ParameterDescriptor(
-                description=description + ' (unset: the law\'s default)', **ro))
+        law_parameters = parameter_table()
+        for name, (kind, description, ranges) in law_parameters.items():
+            self.declare_parameter(name, _UNSET[kind], ParameterDescriptor(
+                description=description + ' (unset: the law\'s default)',
+                additional_constraints=ranges, **ro))
         self.declare_parameter('qos_depth', 1000, ParameterDescriptor(
             description='history depth of the loop topics', **ro))
         self.declare_parameter('gains_file', '', ParameterDescriptor(
@@ -134,17 +111,17 @@ class ControllerNode(Node):
         model = make_model(model_name, model_overrides(self, model_name))
         self.joint_names = list(model.joint_names)
         law_name = str(gp('controller').value)
-        accepted = law_defaults(law_name) if law_name in LAW_FACTORIES else {}
+        accepted = law_defaults(law_name) if law_name in LAWS else {}
         law_params: dict[str, Any] = {}
-        for name, (kind, _) in LAW_PARAMETER_DOCS.items():
+        for name, (kind, _, _) in law_parameters.items():
             value = gp(name).value
-            is_set = (kind == 'list' and not all(math.isnan(v) for v in value)) or \
+            is_set = (kind == 'float_list' and not all(math.isnan(v) for v in value)) or \
                 (kind == 'float' and not math.isnan(value)) or (kind == 'str' and value != '')
             if is_set:
                 if name not in accepted:
                     raise ControllerError(f'parameter {name} does not apply to controller '
                                           f'{law_name!r} (it takes {sorted(accepted)})')
-                law_params[name] = list(value) if kind == 'list' else value
+                law_params[name] = list(value) if kind == 'float_list' else value
         gains_path = str(gp('gains_file').value)
         self.gains = None
         if gains_path:
@@ -153,7 +130,7 @@ class ControllerNode(Node):
                 gains_path, law_name, model_name, model.joint_names, law_params,
                 expected_delay=expected if expected >= 0 else None)
             self.get_logger().info(f'gains from {gains_path} (sha256 {self.gains.sha256[:12]})')
-        if 'rate_hz' in accepted and 'rate_hz' not in law_params:
+        if law_name in LAWS and LAWS[law_name].needs_rate and 'rate_hz' not in law_params:
             raise ControllerError(f'controller {law_name!r} needs rate_hz (the sample period '
                                   'its intentional delay h is a multiple of)')
         self.law = make_law(law_name, model, law_params)

@@ -372,7 +372,8 @@ def _linear_matrices(controller: str, params: dict[str, Any], gains: str | None
     from delay_tools.dde.margin import computed_torque_matrices
     info: dict[str, Any] = {}
     if controller in ('computed_torque', 'predictor'):
-        from delay_controller.factory import COMPUTED_TORQUE_DEFAULTS
+        from delay_controller.registry import law_defaults
+        COMPUTED_TORQUE_DEFAULTS = law_defaults('computed_torque')
         kp = np.broadcast_to(np.asarray(params.get('kp', COMPUTED_TORQUE_DEFAULTS['kp']),
                                         dtype=np.float64), (2,))
         kd = np.broadcast_to(np.asarray(params.get('kd', COMPUTED_TORQUE_DEFAULTS['kd']),
@@ -385,8 +386,10 @@ def _linear_matrices(controller: str, params: dict[str, Any], gains: str | None
                             'that of computed torque on the raw delayed error (for reference)')
         return A, BK, info
     if controller in ('lmi_nonminimal', 'joint_feedforward'):
-        from delay_controller.nonminimal_law import (JOINT_FEEDFORWARD_DEFAULTS,
-                                                     NONMINIMAL_DEFAULTS, gain_matrix)
+        from delay_controller.laws.lmi_nonminimal import gain_matrix
+        from delay_controller.registry import law_defaults
+        JOINT_FEEDFORWARD_DEFAULTS = law_defaults('joint_feedforward')
+        NONMINIMAL_DEFAULTS = law_defaults('lmi_nonminimal')
 
         from delay_tools.design.linearization import double_integrator, input_matrix
         nonminimal = controller == 'lmi_nonminimal'

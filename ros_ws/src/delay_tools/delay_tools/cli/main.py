@@ -7,6 +7,8 @@ import json
 import sys
 from typing import Sequence
 
+from delay_controller.registry import law_names
+
 
 def _run_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p = sub.add_parser('run', help='run one experiment through the ROS graph and record it',
@@ -19,8 +21,7 @@ def _run_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep',
                    help='lockstep (deterministic, default) or realtime (wall-clock timer, ZOH, '
                    'watchdog)')
-    p.add_argument('--controller', choices=('computed_torque', 'delay_based', 'pd',
-                                            'lmi_nonminimal', 'predictor', 'joint_feedforward'),
+    p.add_argument('--controller', choices=law_names(),
                    help='control law (default from the scenario: computed_torque)')
     p.add_argument('--model', choices=('arm2dof', 'motor_joints'),
                    help='plant model (default from the scenario: arm2dof)')
@@ -84,8 +85,7 @@ def _sim_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument('--scenario', help='scenario YAML')
     p.add_argument('--duration', type=float, help='simulated time, s')
     p.add_argument('--delay', type=float, help='measurement delay d, s')
-    p.add_argument('--controller', choices=('computed_torque', 'delay_based', 'pd',
-                                            'lmi_nonminimal', 'predictor', 'joint_feedforward'),
+    p.add_argument('--controller', choices=law_names(),
                    help='control law (default from the scenario)')
     p.add_argument('--model', choices=('arm2dof', 'motor_joints'), help='plant model')
     p.add_argument('--gains', help='gains file the law takes its gains from')

@@ -1,7 +1,7 @@
 """The arm's tracking-error dynamics linearised along a reference, and a spectral gain design.
 
 For the law ``joint_feedforward`` (law (7)-(8) in joint coordinates, see
-delay_controller.nonminimal_law)::
+delay_controller.laws.joint_feedforward)::
 
     tau(t) = M(q_r) (qdd_r + K e(t - d)) + C(q_r, qd_r) qd_r + g(q_r),   e = x - x_r,
 
@@ -36,7 +36,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import minimize
 
-from delay_controller.reference import ReferenceSample
+from delay_controller.references import ReferenceSample
 from delay_plant import arm2dof
 
 from delay_tools.dde import roots as dde_roots

@@ -22,6 +22,8 @@ from typing import Any, Sequence
 import numpy as np
 import yaml
 
+from delay_controller.registry import LAWS, per_joint_parameters
+
 from delay_tools.errors import DelayToolsError, ScenarioError
 from delay_tools.loop.scenario import Scenario
 
@@ -51,14 +53,13 @@ def node_parameters(scenario: Scenario, bag: Path, *, mode: str = 'lockstep',
             except (TypeError, ValueError):
                 raise ScenarioError(f'controller_params.{key}: must be numbers or a numeric '
                                     f'matrix, got {value!r}') from None
-        elif key in ('kp', 'kd', 'k1', 'k2', 'trajectory_start', 'trajectory_goal',
-                     'trajectory_v_max', 'trajectory_a_max', 'effort_limit'):
+        elif key in per_joint_parameters():
             controller[key] = [float(value)] * n
         elif isinstance(value, (int, float)) and not isinstance(value, bool):
             controller[key] = float(value)
         else:
             controller[key] = value
-    if scenario.controller in ('delay_based', 'predictor'):
+    if scenario.controller in LAWS and LAWS[scenario.controller].needs_rate:
         controller['rate_hz'] = float(scenario.rate_hz)
     controller['min_command_subscribers'] = 2 if record else 1
     if scenario.gains_file:
@@ -330,7 +331,7 @@ def run_main(argv: Sequence[str] | None, *, parser: Any) -> int:
         scenario = scenario.replace(**changes)
         scenario.channel_model()
         # Validate everything offline before starting processes.
-        from delay_controller.factory import make_law
+        from delay_controller.registry import make_law
         from delay_plant.models import make_model
         from delay_plant.plant import PlantStepper
         model = make_model(scenario.model, scenario.model_params)

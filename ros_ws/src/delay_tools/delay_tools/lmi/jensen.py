@@ -280,7 +280,7 @@ def max_delay(lmi: JensenLmi, *, start: float = 0.1, cap: float = 5.0, tol: floa
 def bahrami_vertices(samples: int, *, params: Any = None,
                      reference: Callable | None = None) -> FloatArray:
     """A0(t_i) of the Sec. VI arm along q_r = [sin t, cos 2t] at ``samples`` times per period."""
-    from delay_controller.reference import bahrami_reference
+    from delay_controller.references import bahrami_reference
     from delay_plant import arm2dof
 
     from delay_tools.design.linearization import error_dynamics_matrices, sample_times

@@ -13,8 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from delay_controller.factory import make_law, params_with_gains
-from delay_controller.laws import Measurement
+from delay_controller.laws.base import Measurement
+from delay_controller.registry import make_law, params_with_gains
 from delay_plant.models import make_model
 from delay_plant.plant import PlantStepper
 from delay_plant.sensor import NoiseSource
