@@ -3,8 +3,6 @@ its defaults for each model it supports, and the node, the CLI and the launcher 
 
 from __future__ import annotations
 
-import argparse
-
 import numpy as np
 import pytest
 
@@ -82,17 +80,12 @@ def test_the_node_declares_the_registry_parameters(ros_context) -> None:
         node.destroy_node()
 
 
-def _controller_choices(parser: argparse.ArgumentParser, command: str) -> tuple[str, ...]:
-    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
-    action = next(a for a in sub.choices[command]._actions if a.dest == 'controller')
-    return tuple(action.choices)
-
-
-def test_the_cli_choices_are_the_registry_names() -> None:
-    from delay_tools.cli import main as cli_main
-    parser = argparse.ArgumentParser()
-    sub = parser.add_subparsers()
-    cli_main._run_parser(sub)
-    cli_main._sim_parser(sub)
-    assert _controller_choices(parser, 'run') == law_names()
-    assert _controller_choices(parser, 'sim') == law_names()
+@pytest.mark.parametrize('command', ['run', 'sim'])
+def test_the_cli_choices_are_the_registry_names(command: str, capsys) -> None:
+    from delay_tools.cli.main import main
+    with pytest.raises(SystemExit) as exc:
+        main([command, '--controller', 'no_such_law'])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    listed = err[err.index('(choose from ') + len('(choose from '):].split(')')[0]
+    assert tuple(name.strip(" '") for name in listed.split(',')) == law_names()

@@ -69,7 +69,8 @@ class StampedHistory:
         self._max_delay = int(max_delay_ns)
         tol = self._period // 2 if tolerance_ns is None else tolerance_ns
         if not isinstance(tol, (int, np.integer)) or not 0 <= tol < self._period:
-            raise LawError(f'tolerance_ns must be an integer in [0, period_ns), got {tolerance_ns!r}')
+            raise LawError(f'tolerance_ns must be an integer in [0, period_ns), '
+                           f'got {tolerance_ns!r}')
         self._tol = int(tol)
         self._initial = finite_array('initial', initial).copy()
         self._stamps: list[int] = []
@@ -93,7 +94,8 @@ class StampedHistory:
         if not isinstance(delay_ns, (int, np.integer)) or delay_ns < 0:
             raise LawError(f'{name} must be an integer >= 0 (ns), got {delay_ns!r}')
         if delay_ns % self._period:
-            raise LawError(f'{name} = {delay_ns} ns is not an integer multiple of the sample period '
+            raise LawError(f'{name} = {delay_ns} ns is not an integer multiple of the sample '
+                           f'period '
                            f'{self._period} ns ({delay_ns / self._period:.6g} periods)')
         return int(delay_ns) // self._period
 

@@ -80,7 +80,8 @@ class TrapezoidalProfile:
         q0 = np.atleast_1d(finite_array('start', self.start))
         q1 = np.atleast_1d(finite_array('goal', self.goal))
         if q0.ndim != 1 or q0.shape != q1.shape:
-            raise LawError(f'start and goal must have the same shape (n,), got {q0.shape}, {q1.shape}')
+            raise LawError(f'start and goal must have the same shape (n,), got {q0.shape}, '
+                           f'{q1.shape}')
         n = q0.shape[0]
         try:
             v = np.broadcast_to(finite_array('v_max', self.v_max), (n,)).astype(np.float64)

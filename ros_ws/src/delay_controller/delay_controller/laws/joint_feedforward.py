@@ -50,8 +50,8 @@ class JointFeedforwardLaw:
     def step(self, now_ns: int, measurement: Measurement) -> Command:
         ref = self.reference(ns_to_s(now_ns))
         qdd = ref.acceleration + self.K @ self.error(measurement)
-        return Command(effort=arm2dof.inverse_dynamics(self.params, ref.position, ref.velocity, qdd),
-                       reference=ref)
+        effort = arm2dof.inverse_dynamics(self.params, ref.position, ref.velocity, qdd)
+        return Command(effort=effort, reference=ref)
 
 
 def build(model: Arm2DofPlant, params: Mapping[str, Any]) -> JointFeedforwardLaw:
