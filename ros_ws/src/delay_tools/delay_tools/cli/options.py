@@ -5,11 +5,12 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from delay_controller.registry import law_names
+
 from delay_tools.loop.channel import CHANNEL_PARAMETERS, ChannelParameter
 
 #: ``--controller`` choices.
-CONTROLLER_CHOICES = ('computed_torque', 'delay_based', 'pd', 'lmi_nonminimal', 'predictor',
-                      'joint_feedforward')
+CONTROLLER_CHOICES = law_names()
 #: ``--model`` choices.
 MODEL_CHOICES = ('arm2dof', 'motor_joints')
 

@@ -68,7 +68,7 @@ def check_scenario(scenario: Scenario) -> None:
     Raises:
         DelayToolsError, ValueError: what the model, stepper or law refuses (names the value).
     """
-    from delay_controller.factory import make_law
+    from delay_controller.registry import make_law
     from delay_plant.models import make_model
     from delay_plant.plant import PlantStepper
     model = make_model(scenario.model, scenario.model_params)
