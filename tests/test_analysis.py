@@ -31,12 +31,8 @@ from delay_tools.analysis.analyze import analyze, analyze_bag, parse_window
 from delay_tools.cli.analyze import add_parsers, main, manifest_differences
 from delay_tools.bags.writer import MANIFEST_NAME, BagWriter
 from delay_tools.errors import BagError
-from delay_tools.bags.signals import (
-    decode_clock,
-    decode_diagnostic_array,
-    decode_joint_state,
-    load_signals,
-)
+from delay_tools.bags.cdr import decode_clock, decode_diagnostic_array, decode_joint_state
+from delay_tools.bags.signals import load_signals
 from delay_tools.analysis.summary import format_summary, summarize
 
 TS = get_typestore(Stores.ROS2_JAZZY)
@@ -661,7 +657,8 @@ def test_summary_still_works(run_bag: Path) -> None:
 
 
 def test_benchmark_script_runs(capsys: pytest.CaptureFixture[str]) -> None:
-    from delay_tools.bench.analysis import joint_state_cdr, main as bench_main
+    from delay_tools.bags.cdr import joint_state_cdr
+    from delay_tools.bench.analysis import main as bench_main
 
     data = joint_state_cdr(3_000_000_001, NAMES, (1.0, 2.0), (), (3.0, -4.0), frame_id='ab')
     assert data == js_cdr(3_000_000_001, NAMES, (1.0, 2.0), (), (3.0, -4.0), frame_id='ab')

@@ -1,20 +1,40 @@
-"""ROS-free reading of the bags that :mod:`delay_tools.bags.writer` writes (or any rosbag2 MCAP bag).
+"""The one MCAP reader: ROS-free reading of the bags :mod:`delay_tools.bags.writer` writes.
 
-Uses the ``mcap`` library only; messages come back as raw CDR bytes, to be decoded by the caller
-(rosbags' typestore ``deserialize_cdr`` or ``mcap_ros2``).
+Records, chunks, compression and CRCs go through the ``mcap`` library (``make_reader`` for
+messages, metadata and counts; its ``StreamReader`` for :func:`read_blocks`). Messages come back
+as raw CDR bytes, to be decoded by the caller (:mod:`delay_tools.bags.cdr`, rosbags' typestore
+``deserialize_cdr`` or ``mcap_ros2``).
+
+:func:`read_blocks` is the fast path of :func:`delay_tools.bags.signals.load_signals`: chunks are
+found and read by the library (summary chunk index, else its StreamReader), decompressed and
+CRC-checked by its ``get_chunk_data_stream``; the messages of whole chunks are then handed out as
+numpy arrays (data offsets, lengths, channel ids, times) instead of one Python object per
+message. Measured with ``python -m delay_tools.bench.analysis --ticks 20000 --repeats 3``
+(100 001 messages, zstd; medians): the former hand-written MCAP parser read the bag in 0.047 s
+(0.062 s read + analysed, 1.60 M msg/s); :func:`read_blocks` reads it in 0.068 s (0.084 s,
+1.19 M msg/s; 1.35x), while the library's per-message ``iter_messages(log_time_order=True)``
+alone takes 0.69 s (15x). So the per-chunk arrays are kept, here only.
 """
 
 from __future__ import annotations
 
 import heapq
 import struct
+from array import array
+from io import BytesIO
 from pathlib import Path
-from typing import TYPE_CHECKING, NamedTuple
+from typing import TYPE_CHECKING, BinaryIO, NamedTuple
 
+import numpy as np
 import yaml
 import zstandard
+from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
+from mcap.opcode import Opcode
 from mcap.reader import make_reader
+from mcap.records import Channel, Chunk, Message, Metadata, Schema
+from mcap.stream_reader import CRCValidationError, StreamReader, get_chunk_data_stream
+from numpy.lib.stride_tricks import sliding_window_view
 
 from delay_tools.bags.writer import MANIFEST_NAME
 from delay_tools.errors import BagError
@@ -24,12 +44,19 @@ if TYPE_CHECKING:
     from collections.abc import Collection, Iterator
 
     from mcap.reader import McapReader
+    from mcap.summary import Summary
+    from numpy.typing import NDArray
 
 __all__ = [
+    'BATCH_BYTES',
+    'MAGIC',
+    'MessageBlock',
     'RawMessage',
+    'gather_rows',
     'mcap_files',
     'read_manifest',
     'read_messages',
+    'read_blocks',
     'read_metadata_records',
     'topic_counts',
     'topic_types',
@@ -266,3 +293,262 @@ def topic_types(path: str | os.PathLike[str]) -> dict[str, str]:
     for file in mcap_files(path):
         types.update(_summary_counts(file)[1])
     return types
+
+
+# ---------------------------------------------------------------------------------- blocks
+
+#: The 8 magic bytes that start and end an MCAP file.
+MAGIC = b'\x89MCAP0\r\n'
+#: Decompressed chunk bytes gathered into one :class:`MessageBlock` (default of read_blocks).
+BATCH_BYTES = 8 << 20
+_REC = struct.Struct('<BQ')  # opcode, record length
+# Message record: opcode 1 + length 8 + channel 2 + sequence 4 + log time 8 + publish time 8.
+_MSG_HEAD = 31
+
+
+class MessageBlock(NamedTuple):
+    """The messages of one or more chunks as arrays, in file order.
+
+    ``buf`` (B,) uint8 holds the decompressed bytes; message ``i`` is
+    ``buf[start[i] : start[i] + length[i]]`` (CDR), on channel ``channel_id[i]``, logged at
+    ``log_time_ns[i]`` and published at ``publish_time_ns[i]`` (all (M,) int64);
+    ``bytes_read``: bytes of the file read when the block was handed out.
+    """
+
+    buf: NDArray[np.uint8]
+    start: NDArray[np.int64]
+    length: NDArray[np.int64]
+    channel_id: NDArray[np.int64]
+    log_time_ns: NDArray[np.int64]
+    publish_time_ns: NDArray[np.int64]
+    bytes_read: int
+
+
+def gather_rows(buf: NDArray[np.uint8], start: NDArray[np.int64],
+                width: int) -> NDArray[np.uint8]:
+    """Bytes ``buf[start[i] : start[i] + width]`` of every i as an (M, width) uint8 matrix."""
+    if width == 0 or len(start) == 0 or len(buf) < width:
+        return np.zeros((len(start), width), dtype=np.uint8)
+    # Rows of a zero-copy sliding window: numpy copies each row with one memcpy (about 10x
+    # faster than an element-wise (M, width) fancy index).
+    return sliding_window_view(buf, width)[start.astype(np.intp)]
+
+
+def _column(rows: NDArray[np.uint8], at: int, dtype: str) -> NDArray[np.int64]:
+    """A little-endian integer field at byte ``at`` of every row, as (M,) int64."""
+    width = np.dtype(dtype).itemsize
+    return np.ascontiguousarray(rows[:, at:at + width]).view(dtype).reshape(-1).astype(np.int64)
+
+
+class _Pending:
+    """Chunks (and unchunked messages) waiting to be handed out as one block."""
+
+    def __init__(self, file: Path) -> None:
+        self.file = file
+        self.datas: list[bytes] = []
+        self.offsets: list[NDArray[np.int64]] = []
+        self.loose: list[Message] = []
+        self.nbytes = 0
+
+    def add_chunk(self, data: bytes, offsets: NDArray[np.int64]) -> None:
+        self.flush_loose()
+        self.datas.append(data)
+        self.offsets.append(offsets + self.nbytes)
+        self.nbytes += len(data)
+
+    def add_message(self, message: Message) -> None:
+        self.loose.append(message)
+
+    def flush_loose(self) -> None:
+        """Re-frame unchunked messages as Message records so that one code path reads both."""
+        if not self.loose:
+            return
+        raw = b''.join(
+            _REC.pack(Opcode.MESSAGE, _MSG_HEAD - 9 + len(m.data))
+            + struct.pack('<HIQQ', m.channel_id, m.sequence, m.log_time, m.publish_time) + m.data
+            for m in self.loose)
+        sizes = np.array([_MSG_HEAD + len(m.data) for m in self.loose], dtype=np.int64)
+        self.loose.clear()
+        self.datas.append(raw)
+        self.offsets.append(np.concatenate(([0], np.cumsum(sizes)[:-1])).astype(np.int64)
+                            + self.nbytes)
+        self.nbytes += len(raw)
+
+    def flush(self, bytes_read: int) -> MessageBlock | None:
+        self.flush_loose()
+        if not self.datas:
+            return None
+        buf = np.frombuffer(b''.join(self.datas) if len(self.datas) > 1 else self.datas[0],
+                            dtype=np.uint8)
+        offsets = np.concatenate(self.offsets)
+        self.datas.clear()
+        self.offsets.clear()
+        self.nbytes = 0
+        if len(offsets) == 0:
+            return None
+        rows = gather_rows(buf, offsets, _MSG_HEAD)
+        length = _column(rows, 1, '<u8') - (_MSG_HEAD - 9)
+        start = offsets + _MSG_HEAD
+        if (length < 0).any() or int((start + length).max()) > len(buf):
+            msg = f'Cannot read {str(self.file)!r}: a message record overruns its chunk; ' \
+                'the file is corrupt'
+            raise BagError(msg)
+        return MessageBlock(buf, start, length, _column(rows, 9, '<u2'), _column(rows, 15, '<u8'),
+                            _column(rows, 23, '<u8'), bytes_read)
+
+
+def _check_whole(file: Path) -> int:
+    """The size of an MCAP file that starts and ends with the magic bytes (else BagError)."""
+    try:
+        size = file.stat().st_size
+        with file.open('rb') as stream:
+            head = stream.read(len(MAGIC))
+            stream.seek(max(size - len(MAGIC), 0))
+            tail = stream.read(len(MAGIC))
+    except OSError as exc:
+        msg = f'Cannot read {str(file)!r}: {exc}'
+        raise BagError(msg) from exc
+    if size < 2 * len(MAGIC):
+        msg = f'Cannot read {str(file)!r}: {size} bytes is too short for an MCAP file'
+        raise BagError(msg)
+    if head != MAGIC:
+        msg = f'Cannot read {str(file)!r}: not an MCAP file (bad magic bytes)'
+        raise BagError(msg)
+    if tail != MAGIC:
+        msg = (f'Cannot read {str(file)!r}: truncated: the file ({size} bytes) does not end with '
+               'the MCAP footer and magic bytes; the recording was interrupted or the file was '
+               'cut')
+        raise BagError(msg)
+    return size
+
+
+def _chunk_records(file: Path, chunk: Chunk) -> tuple[bytes, NDArray[np.int64],
+                                                     list[Schema | Channel]]:
+    """Decompress a chunk (CRC checked); its bytes, Message record offsets, schemas/channels."""
+    try:
+        stream, size = get_chunk_data_stream(chunk, validate_crc=True)
+        data = stream.read(size)
+    except CRCValidationError as exc:
+        msg = f'Cannot read {str(file)!r}: a chunk fails its CRC check ({exc}); the file is corrupt'
+        raise BagError(msg) from None
+    except Exception as exc:  # noqa: BLE001 - zstd/lz4 raise their own error classes
+        msg = (f'Cannot read {str(file)!r}: a chunk does not decompress ({exc!r}); the file is '
+               'corrupt')
+        raise BagError(msg) from None
+    offsets: array[int] = array('q')
+    definitions: list[Schema | Channel] = []
+    at, end = 0, len(data)
+    try:
+        while at < end:
+            op, length = _REC.unpack_from(data, at)
+            if op == Opcode.MESSAGE:
+                offsets.append(at)
+            elif op in (Opcode.SCHEMA, Opcode.CHANNEL):
+                record = ReadDataStream(BytesIO(data[at + 9:at + 9 + length]))
+                definitions.append(Schema.read(record) if op == Opcode.SCHEMA
+                                   else Channel.read(record))
+            at += 9 + length
+    except _READ_ERRORS as exc:
+        msg = f'Cannot read {str(file)!r}: corrupt record in a chunk ({exc!r}); the file is corrupt'
+        raise BagError(msg) from None
+    if at != end:
+        msg = (f'Cannot read {str(file)!r}: a chunk\'s last record overruns the chunk; the file '
+               'is corrupt')
+        raise BagError(msg)
+    return data, np.frombuffer(offsets, dtype=np.int64).copy(), definitions
+
+
+def read_blocks(file: Path, *, batch_bytes: int = BATCH_BYTES,
+                ) -> Iterator[Schema | Channel | Metadata | MessageBlock]:
+    """Read one complete MCAP file as its definitions and blocks of messages, in file order.
+
+    Args:
+        file: An MCAP file that is complete (ends with its footer; see
+            :mod:`delay_tools.bags.recover` for files cut short).
+        batch_bytes: Decompressed bytes gathered per :class:`MessageBlock`.
+
+    Yields:
+        The library's ``Schema``, ``Channel`` and ``Metadata`` records, and
+        :class:`MessageBlock` s; a channel always comes before the block of its messages.
+
+    Raises:
+        BagError: Not an MCAP file, truncated, a chunk that fails its CRC or does not
+            decompress, or any other corrupt record.
+
+    """
+    size = _check_whole(file)
+    try:
+        stream = file.open('rb')
+    except OSError as exc:
+        msg = f'Cannot read {str(file)!r}: {exc}'
+        raise BagError(msg) from exc
+    with stream:
+        try:
+            summary = make_reader(stream).get_summary()
+        except _READ_ERRORS:
+            summary = None  # no usable summary: read the file from the start
+        if summary is not None and summary.chunk_indexes:
+            yield from _indexed_blocks(file, stream, summary, batch_bytes, size)
+        else:
+            stream.seek(0)
+            yield from _streamed_blocks(file, stream, batch_bytes, size)
+
+
+def _indexed_blocks(file: Path, stream: BinaryIO, summary: Summary, batch_bytes: int,
+                    size: int) -> Iterator[Schema | Channel | Metadata | MessageBlock]:
+    """read_blocks through the summary: chunks found by their index, read where they are."""
+    yield from summary.schemas.values()
+    yield from summary.channels.values()
+    try:
+        metadata = list(make_reader(stream).iter_metadata())
+    except _READ_ERRORS as exc:
+        msg = f'Cannot read metadata records of {str(file)!r}: {exc!r}'
+        raise BagError(msg) from exc
+    yield from metadata
+    pending = _Pending(file)
+    for index in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
+        try:
+            stream.seek(index.chunk_start_offset + 9)  # opcode and record length
+            chunk = Chunk.read(ReadDataStream(stream))
+        except _READ_ERRORS as exc:
+            msg = f'Cannot read {str(file)!r}: corrupt chunk at byte ' \
+                f'{index.chunk_start_offset} ({exc!r}); the file is corrupt'
+            raise BagError(msg) from None
+        data, offsets, definitions = _chunk_records(file, chunk)
+        yield from definitions
+        pending.add_chunk(data, offsets)
+        if pending.nbytes >= batch_bytes and (block := pending.flush(
+                index.chunk_start_offset + index.chunk_length)):
+            yield block
+    if block := pending.flush(size):
+        yield block
+
+
+def _streamed_blocks(file: Path, stream: BinaryIO, batch_bytes: int,
+                     size: int) -> Iterator[Schema | Channel | Metadata | MessageBlock]:
+    """read_blocks record by record (files without a chunk index)."""
+    pending = _Pending(file)
+    records = StreamReader(stream, emit_chunks=True, validate_crcs=True).records
+    while True:
+        try:
+            record = next(records)
+        except StopIteration:
+            break
+        except CRCValidationError as exc:
+            msg = f'Cannot read {str(file)!r}: {exc}; the file is corrupt'
+            raise BagError(msg) from None
+        except _READ_ERRORS as exc:
+            msg = f'Cannot read {str(file)!r} (truncated or corrupt?): {exc!r}'
+            raise BagError(msg) from None
+        if isinstance(record, Chunk):
+            data, offsets, definitions = _chunk_records(file, record)
+            yield from definitions
+            pending.add_chunk(data, offsets)
+            if pending.nbytes >= batch_bytes and (block := pending.flush(stream.tell())):
+                yield block
+        elif isinstance(record, Message):
+            pending.add_message(record)
+        elif isinstance(record, (Schema, Channel, Metadata)):
+            yield record
+    if block := pending.flush(size):
+        yield block

@@ -15,95 +15,23 @@ import argparse
 import json
 import shutil
 import statistics
-import struct
 import sys
 import tempfile
 import time
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from delay_tools.analysis.analyze import analyze_bag
+from delay_tools.bags.cdr import clock_cdr, diagnostic_array_cdr, joint_state_cdr
 from delay_tools.bags.writer import MANIFEST_NAME, BagWriter
 
-__all__ = ['clock_cdr', 'diagnostic_array_cdr', 'joint_state_cdr', 'main', 'write_synthetic_bag']
+__all__ = ['main', 'write_synthetic_bag']
 
 JS = 'sensor_msgs/msg/JointState'
 DELAY_S = 0.1
 DT_NS = 1_000_000
 NAMES = ('joint1', 'joint2')
-
-
-class _Cdr:
-    """Little-endian CDR (XCDR1) writer: alignment relative to the payload after 4 bytes."""
-
-    def __init__(self) -> None:
-        self.out = bytearray(b'\x00\x01\x00\x00')
-
-    def align(self, n: int) -> None:
-        self.out += b'\x00' * ((-(len(self.out) - 4)) % n)
-
-    def u32(self, value: int) -> None:
-        self.align(4)
-        self.out += struct.pack('<I', value)
-
-    def string(self, text: str) -> None:
-        raw = text.encode() + b'\x00'
-        self.u32(len(raw))
-        self.out += raw
-
-    def stamp(self, ns: int) -> None:
-        self.align(4)
-        self.out += struct.pack('<iI', ns // 1_000_000_000, ns % 1_000_000_000)
-
-    def f64s(self, values: Any) -> None:
-        values = list(values)
-        self.u32(len(values))
-        if values:
-            self.align(8)
-            self.out += struct.pack(f'<{len(values)}d', *values)
-
-
-def joint_state_cdr(stamp_ns: int, names: Any, position: Any, velocity: Any, effort: Any,
-                    frame_id: str = '') -> bytes:
-    """A ``sensor_msgs/msg/JointState`` as little-endian CDR (the wire layout)."""
-    w = _Cdr()
-    w.stamp(stamp_ns)
-    w.string(frame_id)
-    w.u32(len(names))
-    for name in names:
-        w.string(name)
-    w.f64s(position)
-    w.f64s(velocity)
-    w.f64s(effort)
-    return bytes(w.out)
-
-
-def clock_cdr(stamp_ns: int) -> bytes:
-    """A ``rosgraph_msgs/msg/Clock`` as little-endian CDR."""
-    w = _Cdr()
-    w.stamp(stamp_ns)
-    return bytes(w.out)
-
-
-def diagnostic_array_cdr(stamp_ns: int, statuses: Any) -> bytes:
-    """A ``diagnostic_msgs/msg/DiagnosticArray``; ``statuses``: (level, name, message,
-    hardware_id, {key: value}) tuples."""
-    w = _Cdr()
-    w.stamp(stamp_ns)
-    w.string('')
-    w.u32(len(statuses))
-    for level, name, message, hardware_id, values in statuses:
-        w.out += bytes([level])
-        w.string(name)
-        w.string(message)
-        w.string(hardware_id)
-        w.u32(len(values))
-        for key, value in values.items():
-            w.string(key)
-            w.string(value)
-    return bytes(w.out)
 
 
 def write_synthetic_bag(path: Path, ticks: int, *, overwrite: bool = False) -> int:
