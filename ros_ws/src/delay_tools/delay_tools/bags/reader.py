@@ -23,7 +23,7 @@ import struct
 from array import array
 from io import BytesIO
 from pathlib import Path
-from typing import TYPE_CHECKING, BinaryIO, NamedTuple
+from typing import TYPE_CHECKING, Any, BinaryIO, NamedTuple
 
 import numpy as np
 import yaml
@@ -52,6 +52,7 @@ __all__ = [
     'MAGIC',
     'MessageBlock',
     'RawMessage',
+    'bag_layout',
     'gather_rows',
     'mcap_files',
     'read_manifest',
@@ -62,6 +63,9 @@ __all__ = [
     'topic_types',
 ]
 
+
+#: The 8 magic bytes that start and end an MCAP file.
+MAGIC = b'\x89MCAP0\r\n'
 
 # What the mcap library raises on a truncated or corrupt file (it does not wrap all of them).
 _READ_ERRORS: tuple[type[Exception], ...] = (
@@ -108,13 +112,7 @@ def mcap_files(path: str | os.PathLike[str]) -> list[Path]:
         raise BagError(msg)
     metapath = path / 'metadata.yaml'
     if metapath.is_file():
-        try:
-            info = yaml.safe_load(metapath.read_text(encoding='utf-8'))
-            names = info['rosbag2_bagfile_information']['relative_file_paths']
-        except (OSError, yaml.YAMLError, KeyError, TypeError) as exc:
-            msg = f'Cannot read relative_file_paths from {str(metapath)!r}: {exc}'
-            raise BagError(msg) from exc
-        files = [path / Path(str(name)).name for name in names]
+        files = _bag_info(metapath)[1]
         if missing := [str(f) for f in files if not f.is_file()]:
             msg = f'Bag {str(path)!r}: files listed in metadata.yaml are missing: {missing}'
             raise BagError(msg)
@@ -124,6 +122,67 @@ def mcap_files(path: str | os.PathLike[str]) -> list[Path]:
         msg = f'Bag {str(path)!r} holds no MCAP file.'
         raise BagError(msg)
     return files
+
+
+def _bag_info(metapath: Path) -> tuple[dict[str, Any], list[Path]]:
+    """The ``rosbag2_bagfile_information`` of a ``metadata.yaml`` and its storage files' paths."""
+    try:
+        loader = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)  # the C loader is 20x faster
+        text = metapath.read_text(encoding='utf-8')
+        info = yaml.load(text, Loader=loader)['rosbag2_bagfile_information']  # noqa: S506
+        names = [metapath.parent / Path(str(n)).name for n in info['relative_file_paths']]
+    except (OSError, yaml.YAMLError, KeyError, TypeError, AttributeError) as exc:
+        msg = f'Cannot read relative_file_paths from {str(metapath)!r}: {exc}'
+        raise BagError(msg) from exc
+    return info, names
+
+
+def bag_layout(path: str | os.PathLike[str]) -> tuple[str, list[Path]]:
+    """The storage of a bag and its files.
+
+    Args:
+        path: A bag directory, or one MCAP file (named ``*.mcap`` or starting with the magic).
+
+    Returns:
+        ``('mcap', files)`` for uncompressed MCAP storage (files in bag order), else
+        ``(storage_identifier, [bag directory])`` for a bag to read with rosbags (sqlite3, or
+        file-compressed MCAP).
+
+    Raises:
+        BagError: The path does not exist, is a file but not MCAP, or lists missing files.
+
+    """
+    path = Path(path)
+    if path.is_file():
+        if path.suffix == '.mcap':
+            return 'mcap', [path]
+        with path.open('rb') as stream:
+            if stream.read(8) == MAGIC:
+                return 'mcap', [path]
+        msg = f'Bag {str(path)!r} is a file but not an MCAP file; pass the bag directory.'
+        raise BagError(msg)
+    if not path.is_dir():
+        msg = f'Bag {str(path)!r} does not exist.'
+        raise BagError(msg)
+    metapath = path / 'metadata.yaml'
+    if not metapath.is_file():
+        files = sorted(path.glob('*.mcap'))
+        if not files:
+            msg = f'Bag {str(path)!r} holds no metadata.yaml and no MCAP file.'
+            raise BagError(msg)
+        return 'mcap', files
+    info, names = _bag_info(metapath)
+    storage = str(info.get('storage_identifier', 'mcap'))
+    compression = str(info.get('compression_mode') or '')
+    if storage == 'mcap' and compression in ('', 'none', 'NONE'):
+        if missing := [str(f) for f in names if not f.is_file()]:
+            msg = f'Bag {str(path)!r}: files listed in metadata.yaml are missing: {missing}'
+            raise BagError(msg)
+        if not names:
+            msg = f'Bag {str(path)!r} lists no storage file in metadata.yaml.'
+            raise BagError(msg)
+        return 'mcap', names
+    return storage, [path]
 
 
 def _open(file: Path) -> tuple[McapReader, object]:
@@ -297,8 +356,6 @@ def topic_types(path: str | os.PathLike[str]) -> dict[str, str]:
 
 # ---------------------------------------------------------------------------------- blocks
 
-#: The 8 magic bytes that start and end an MCAP file.
-MAGIC = b'\x89MCAP0\r\n'
 #: Decompressed chunk bytes gathered into one :class:`MessageBlock` (default of read_blocks).
 BATCH_BYTES = 8 << 20
 _REC = struct.Struct('<BQ')  # opcode, record length

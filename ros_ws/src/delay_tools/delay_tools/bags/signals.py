@@ -26,7 +26,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
-import yaml
 from mcap.records import Channel, Schema
 from numpy.typing import NDArray
 
@@ -37,7 +36,13 @@ from delay_tools.bags.cdr import (
     decode_diagnostic_array,
     joint_state_layout,
 )
-from delay_tools.bags.reader import BATCH_BYTES, MAGIC, MessageBlock, gather_rows, read_blocks
+from delay_tools.bags.reader import (
+    BATCH_BYTES,
+    MessageBlock,
+    bag_layout,
+    gather_rows,
+    read_blocks,
+)
 from delay_tools.errors import BagError
 
 if TYPE_CHECKING:
@@ -346,47 +351,6 @@ def _read_mcap(file: Path, sink: _Sink, metadata: dict[str, dict[str, str]],
 # ---------------------------------------------------------------------------------- bag layout
 
 
-def _bag_layout(path: Path) -> tuple[str, list[Path]]:
-    """The storage of a bag and its files: ('mcap', files) or ('rosbags', [bag dir])."""
-    if path.is_file():
-        if path.suffix == '.mcap':
-            return 'mcap', [path]
-        with path.open('rb') as stream:
-            if stream.read(8) == MAGIC:
-                return 'mcap', [path]
-        msg = f'Bag {str(path)!r} is a file but not an MCAP file; pass the bag directory.'
-        raise BagError(msg)
-    if not path.is_dir():
-        msg = f'Bag {str(path)!r} does not exist.'
-        raise BagError(msg)
-    metapath = path / 'metadata.yaml'
-    if not metapath.is_file():
-        files = sorted(path.glob('*.mcap'))
-        if not files:
-            msg = f'Bag {str(path)!r} holds no metadata.yaml and no MCAP file.'
-            raise BagError(msg)
-        return 'mcap', files
-    try:
-        loader = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)  # the C loader is 20x faster
-        text = metapath.read_text(encoding='utf-8')
-        info = yaml.load(text, Loader=loader)['rosbag2_bagfile_information']  # noqa: S506
-        storage = str(info.get('storage_identifier', 'mcap'))
-        compression = str(info.get('compression_mode') or '')
-        names = [path / Path(str(n)).name for n in info['relative_file_paths']]
-    except (OSError, yaml.YAMLError, KeyError, TypeError, AttributeError) as exc:
-        msg = f'Cannot read {str(metapath)!r}: {exc}'
-        raise BagError(msg) from exc
-    if storage == 'mcap' and compression in ('', 'none', 'NONE'):
-        if missing := [str(f) for f in names if not f.is_file()]:
-            msg = f'Bag {str(path)!r}: files listed in metadata.yaml are missing: {missing}'
-            raise BagError(msg)
-        if not names:
-            msg = f'Bag {str(path)!r} lists no storage file in metadata.yaml.'
-            raise BagError(msg)
-        return 'mcap', names
-    return storage, [path]
-
-
 def _read_with_rosbags(path: Path, sink: _Sink) -> int:
     """Read a bag in another rosbag2 storage (sqlite3, compressed) through rosbags."""
     from rosbags.rosbag2 import Reader  # noqa: PLC0415 - slow import, rare path
@@ -442,7 +406,7 @@ def load_signals(path: str | Path, *, topics: Collection[str] | None = None,
 
     """
     path = Path(path)
-    storage, files = _bag_layout(path)
+    storage, files = bag_layout(path)
     sink = _Sink(topics)
     metadata: dict[str, dict[str, str]] = {}
     if storage == 'mcap':
