@@ -7,22 +7,29 @@ from typing import Any
 
 import numpy as np
 
-from delay_tools.errors import BagError
+from delay_tools.analysis.align import REFERENCE, STATES, align
+from delay_tools.analysis.metrics import max_abs, rms
 from delay_tools.bags.signals import RunSignals, load_signals
+from delay_tools.errors import BagError
+
+__all__ = ['format_summary', 'summarize', 'tracking_error']
 
 
 def tracking_error(signals: RunSignals) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
-    """q - q_r at equal stamps of /joint_states and /reference: (stamps_ns (K,), error (K, n))."""
-    try:
-        states = signals.series['/joint_states']
-        reference = signals.series['/reference']
-    except KeyError as exc:
-        raise BagError(f'{signals.path}: bag has no {exc.args[0]} topic') from None
-    common, i_state, i_ref = np.intersect1d(states.stamp_ns, reference.stamp_ns,
-                                            return_indices=True)
-    order = [reference.names.index(j) for j in states.names]
-    error = states.position[i_state] - reference.position[i_ref][:, order]
-    return common, error, states.names
+    """The tracking error at the ticks that have a reference (:func:`.align.align`).
+
+    Returns:
+        ``stamps_ns`` (K,), ``error`` (K, n) rad (``e = q - q_r``), the joint names.
+
+    Raises:
+        BagError: The bag has no ``/joint_states`` or no ``/reference`` topic.
+    """
+    for topic in (STATES, REFERENCE):
+        if topic not in signals.series:
+            raise BagError(f'{signals.path}: bag has no {topic} topic')
+    run = align(signals)
+    hit = run.has_reference
+    return run.stamp_ns[hit], run.error[hit], run.names
 
 
 def summarize(path: str | Path) -> dict[str, Any]:
@@ -34,9 +41,9 @@ def summarize(path: str | Path) -> dict[str, Any]:
     joints = {}
     for j, name in enumerate(names):
         joints[name] = {
-            'rms_error': float(np.sqrt(np.mean(error[:, j] ** 2))) if len(error) else None,
-            'max_error': float(np.max(np.abs(error[:, j]))) if len(error) else None,
-            'effort_peak': float(np.nanmax(np.abs(applied[:, j]))) if len(applied) else None,
+            'rms_error': rms(error[:, j]),
+            'max_error': max_abs(error[:, j]),
+            'effort_peak': max_abs(applied[~np.isnan(applied[:, j]), j]),
         }
     diag = signals.plant_diagnostics
     wall = float(diag.get('wall_seconds', 'nan'))

@@ -348,8 +348,8 @@ def clock_cdr(stamp_ns: int) -> bytes:
     return w.data()
 
 
-def diagnostic_array_cdr(stamp_ns: int,
-                         statuses: Iterable[tuple[int, str, str, str, Mapping[str, str]]]) -> bytes:
+def diagnostic_array_cdr(
+        stamp_ns: int, statuses: Iterable[tuple[int, str, str, str, Mapping[str, str]]]) -> bytes:
     """A ``diagnostic_msgs/msg/DiagnosticArray`` as little-endian CDR.
 
     Args:

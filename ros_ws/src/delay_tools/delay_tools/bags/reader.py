@@ -44,6 +44,7 @@ if TYPE_CHECKING:
     from collections.abc import Collection, Iterator
 
     from mcap.reader import McapReader
+    from mcap.records import McapRecord
     from mcap.summary import Summary
     from numpy.typing import NDArray
 
@@ -54,6 +55,7 @@ __all__ = [
     'RawMessage',
     'bag_layout',
     'gather_rows',
+    'iter_records',
     'mcap_files',
     'read_manifest',
     'read_messages',
@@ -242,6 +244,23 @@ def read_messages(
     yield from heapq.merge(
         *(_file_messages(f, topics) for f in files), key=lambda m: m.log_time_ns
     )
+
+
+def iter_records(stream: BinaryIO) -> Iterator[McapRecord]:
+    """Every record of one MCAP stream in file order, chunks opened (the library's StreamReader).
+
+    Chunk and data-section CRCs are checked. Used on files cut short
+    (:func:`delay_tools.bags.recover.recover`): the records before the first incomplete or corrupt
+    one come out, then the library's own error is raised (``EndOfFile``, a CRC, zstd or lz4
+    error, ...), not wrapped.
+
+    Args:
+        stream: An MCAP file opened for binary reading, at its start.
+
+    Yields:
+        The library's records (``Schema``, ``Channel``, ``Message``, ``Metadata``, ...).
+    """
+    yield from StreamReader(stream, validate_crcs=True).records
 
 
 def read_metadata_records(path: str | os.PathLike[str]) -> dict[str, dict[str, str]]:
@@ -486,7 +505,7 @@ def _chunk_records(file: Path, chunk: Chunk) -> tuple[bytes, NDArray[np.int64],
         stream, size = get_chunk_data_stream(chunk, validate_crc=True)
         data = stream.read(size)
     except CRCValidationError as exc:
-        msg = f'Cannot read {str(file)!r}: a chunk fails its CRC check ({exc}); the file is corrupt'
+        msg = f'Cannot read {str(file)!r}: a chunk fails its CRC check ({exc}); corrupt file'
         raise BagError(msg) from None
     except Exception as exc:  # noqa: BLE001 - zstd/lz4 raise their own error classes
         msg = (f'Cannot read {str(file)!r}: a chunk does not decompress ({exc!r}); the file is '
@@ -506,7 +525,7 @@ def _chunk_records(file: Path, chunk: Chunk) -> tuple[bytes, NDArray[np.int64],
                                    else Channel.read(record))
             at += 9 + length
     except _READ_ERRORS as exc:
-        msg = f'Cannot read {str(file)!r}: corrupt record in a chunk ({exc!r}); the file is corrupt'
+        msg = f'Cannot read {str(file)!r}: a corrupt record in a chunk ({exc!r}); corrupt file'
         raise BagError(msg) from None
     if at != end:
         msg = (f'Cannot read {str(file)!r}: a chunk\'s last record overruns the chunk; the file '

@@ -1,26 +1,26 @@
-"""``python -m delay_tools recover BAG``: rebuild a readable bag from a recording cut short.
+"""Rebuild a readable bag from a recording cut short.
 
 After a SIGKILL (or a power cut) the recorder leaves an MCAP file without summary, index or end
 magic, and no ``metadata.yaml``. Every chunk that reached the disk complete is still there: this
 command streams the file record by record (chunk CRCs checked), stops at the first incomplete
 record, and writes a new, complete bag with every message it could read, the original schemas,
 channel QoS metadata and metadata records (the run manifest). The original file is not touched.
+The command line is :mod:`delay_tools.cli.recover`.
 """
 
 from __future__ import annotations
 
-import json
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from mcap.records import Channel, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader
 
+from delay_tools.bags.reader import iter_records, mcap_files
 from delay_tools.bags.writer import BagWriter
-from delay_tools.bags.reader import mcap_files
 from delay_tools.errors import BagError
+
+__all__ = ['RecoveryReport', 'recover']
 
 #: Metadata records the writer creates itself (not copied).
 _OWN_METADATA = {'rosbag2'}
@@ -65,9 +65,8 @@ def recover(bag: str | Path, output: str | Path | None = None, *,
     schemas: dict[int, Schema] = {}
     topics: dict[int, str] = {}
     with open(source, 'rb') as stream, BagWriter(out, overwrite=overwrite) as writer:
-        reader = StreamReader(stream, validate_crcs=True)
         try:
-            for record in reader.records:
+            for record in iter_records(stream):
                 if isinstance(record, Schema):
                     schemas[record.id] = record
                 elif isinstance(record, Channel):
@@ -98,20 +97,3 @@ def recover(bag: str | Path, output: str | Path | None = None, *,
             report.stopped_at = f'{type(exc).__name__}: {exc}'
         writer.set_custom_data('recovered_from', str(source))
     return report
-
-
-def recover_main(args: Any) -> int:
-    """CLI: prints the report (``--json``: one object) and exits 0 if anything was saved."""
-    try:
-        report = recover(args.bag, args.out, overwrite=args.overwrite)
-    except BagError as exc:
-        print(f'recover: {exc}', file=sys.stderr)
-        return 1
-    if args.json:
-        print(json.dumps(report.to_dict(), sort_keys=True))
-    else:
-        print(f'recovered {report.total} messages into {report.output}')
-        for topic, count in sorted(report.messages.items()):
-            print(f'  {topic}: {count}')
-        print(f'  source {"complete" if report.complete else "truncated"}: {report.stopped_at}')
-    return 0 if report.total else 1

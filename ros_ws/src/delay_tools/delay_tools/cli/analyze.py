@@ -15,25 +15,24 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TextIO
 
-from delay_tools.analysis.analyze import (
+from delay_tools.analysis.align import parse_window
+from delay_tools.analysis.analyze import RULES, analyze_bag, json_ready
+from delay_tools.analysis.metrics import (
     DEFAULT_ERROR_LIMIT,
     DEFAULT_FINAL_FRACTION,
     DEFAULT_GROWTH_FACTOR,
-    RULES,
-    analyze_bag,
-    export_csv,
-    json_ready,
-    parse_window,
 )
+from delay_tools.analysis.report import export_csv, report_dir, write_report
+from delay_tools.analysis.report import format_cell as _f
 from delay_tools.errors import DelayToolsError
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
 
-    from delay_tools.analysis.analyze import Analysis, Window
+    from delay_tools.analysis.align import Window
+    from delay_tools.analysis.analyze import Analysis
 
-__all__ = ['add_parsers', 'format_analysis', 'format_comparison', 'main', 'manifest_differences',
-           'report_dir', 'write_report']
+__all__ = ['add_parsers', 'format_analysis', 'format_comparison', 'main', 'manifest_differences']
 
 _EPILOG = '\n'.join(f'  {key}: {text}' for key, text in RULES.items())
 _IGNORED_MANIFEST_KEYS = ('created_unix_ns',)
@@ -175,16 +174,6 @@ def _load(bag: str, args: argparse.Namespace, windows: Sequence[Window] = ()) ->
 
 
 # ---------------------------------------------------------------------------------- text output
-
-
-def _f(value: Any, fmt: str = '.5f', scale: float = 1.0) -> str:
-    if value is None:
-        return '-'
-    if isinstance(value, bool):
-        return str(value).lower()
-    if isinstance(value, (int, float)):
-        return format(value * scale, fmt)
-    return str(value)
 
 
 def _scenario_line(summary: dict[str, Any]) -> str | None:
@@ -341,88 +330,6 @@ def format_comparison(result: dict[str, Any]) -> str:
     for s in result['runs']:
         lines.append(f"verdict {s['name']}: {s['verdict']['verdict']}: {s['verdict']['reason']}")
     return '\n'.join(lines)
-
-
-# ---------------------------------------------------------------------------------- report
-
-
-def report_dir(bag: str | Path) -> Path:
-    """The default report directory: ``<bag>_analysis`` beside the bag (``.mcap`` stripped)."""
-    path = Path(bag).resolve()
-    stem = path.stem if path.is_file() else path.name
-    return path.parent / f'{stem}_analysis'
-
-
-def _md_table(head: list[str], rows: list[list[str]]) -> list[str]:
-    rows = [[cell.replace('|', '\\|') for cell in row] for row in rows]
-    lines = ['| ' + ' | '.join(head) + ' |', '|' + '|'.join('---' for _ in head) + '|']
-    lines += ['| ' + ' | '.join(r) + ' |' for r in rows]
-    return lines
-
-
-def write_report(analysis: Analysis, out_dir: str | Path) -> Path:
-    """Write ``report.md`` (one page) and its four plots into ``out_dir``.
-
-    Raises:
-        DelayToolsError: A file cannot be written.
-
-    """
-    from delay_tools.analysis.plots import write_plots  # noqa: PLC0415 - matplotlib only when asked for
-
-    out = Path(out_dir)
-    plots = write_plots(analysis, out)
-    s = analysis.summary
-    manifest = s.get('manifest') or {}
-    scenario = manifest.get('scenario') if isinstance(manifest, dict) else None
-    scenario = scenario if isinstance(scenario, dict) else {}
-    loop, delay, verdict = s['loop'], s['delay'], s['verdict']
-    ms = 1e3
-    lines = [f"# Run report: {s['name']}", '']
-    lines += _md_table(['', ''], [
-        ['bag', f"`{s['bag']}` ({s['messages']} messages, {s['storage']})"],
-        ['controller', f"{scenario['controller']} "
-                       f"{json.dumps(scenario.get('controller_params', {}), sort_keys=True)}"
-         if 'controller' in scenario else '- (no manifest scenario)'],
-        ['delay model', json.dumps(delay.get('model'), sort_keys=True)],
-        ['run', f"{_f(loop['duration'], '.6g')} s simulated, {loop['ticks']} ticks, dt "
-                f"{_f(loop['dt'], '.6g')} s; real-time factor "
-                f"{_f(loop.get('realtime_factor'), '.3f')}"],
-        ['git revision', str(manifest.get('git_revision', '-'))],
-        ['verdict', f"**{verdict['verdict']}**: {verdict['reason']}"],
-    ])
-    lines += ['', '## Tracking (rad, N m)', '']
-    lines += _md_table(
-        ['joint', 'rms e', 'max e', 'final rms e', 'effort rms', 'effort peak', 'saturated [s]'],
-        [[name, _f(r['rms_error']), _f(r['max_error']), _f(r['final_rms_error']),
-          _f(r['effort_rms'], '.3f'), _f(r['effort_peak'], '.3f'),
-          _f(r['saturation_time'], '.3f')] for name, r in s['joints'].items()])
-    wall = delay.get('wall') or {'receipt': {}, 'hop': {}}
-    lines += ['', '## Channel (ms)', '']
-    lines += _md_table(
-        ['', 'mean', 'p50', 'p95', 'max'],
-        [['stamp → release (sim time)'] + [_f(delay.get(k), '.3f', ms) for k in
-                                           ('mean', 'p50', 'p95', 'max')],
-         ['receipt latency (**wall clock**)'] + [_f(wall['receipt'].get(k), '.3f', ms) for k in
-                                                 ('mean', 'p50', 'p95', 'max')]])
-    lines += ['', f"{delay.get('count', 0)} samples; dropped {delay.get('dropped')}, in flight "
-                  f"{delay.get('in_flight')}, initial-history releases "
-                  f"{delay.get('history_releases')} (excluded), reorderings "
-                  f"{delay.get('reorderings')}; model expected "
-                  f"{_f(delay.get('expected'), '.3f', ms)} ms, matches: "
-                  f"{_f(delay.get('matches_model'))}."]
-    lines += ['', '## Plots', '']
-    for name, title in (('positions', 'joint angles'), ('error', 'tracking error'),
-                        ('effort', 'joint torques'), ('delay_histogram', 'delays')):
-        lines.append(f'![{title}]({plots[name].name})')
-    lines += ['', '## Rules', '']
-    lines += [f'- {key}: {text}' for key, text in RULES.items()]
-    path = out / 'report.md'
-    try:
-        path.write_text('\n'.join(lines) + '\n', encoding='utf-8')
-    except OSError as exc:
-        msg = f'Cannot write {str(path)!r}: {exc}'
-        raise DelayToolsError(msg) from exc
-    return path
 
 
 # ---------------------------------------------------------------------------------- main

@@ -219,7 +219,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         from delay_tools.papers.gomez_experiment import experiment_main
         return experiment_main(args)
     if args.command == 'recover':
-        from delay_tools.bags.recover import recover_main
+        from delay_tools.cli.recover import recover_main
         return recover_main(args)
     if args.command == 'bench':
         from delay_tools.bench.graph import bench_main

@@ -354,7 +354,7 @@ def run_main(argv: Sequence[str] | None, *, parser: Any) -> int:
     if not args.no_analysis:
         # The run ends with the analysis of the bag it just wrote: report and plots beside it.
         from delay_tools.analysis.analyze import analyze_bag
-        from delay_tools.cli.analyze import report_dir, write_report
+        from delay_tools.analysis.report import report_dir, write_report
         analysis = analyze_bag(bag)
         report = write_report(analysis, report_dir(bag))
         summary['report'] = str(report)

@@ -1,0 +1,227 @@
+"""The loop signals of a bag aligned on the ``/joint_states`` ticks, and the tracking error.
+
+The rules (also in every analysis result under ``rules``):
+
+* **Time axis.** ``t`` = ``/joint_states`` header stamp minus the first one, in s of simulated
+  time. A window ``START:END`` selects the samples with ``START <= t <= END`` (both ends
+  included; either may be left out).
+* **Tracking error** ``e = q - q_r`` (rad) at equal stamps of ``/joint_states`` and
+  ``/reference`` -- :func:`tracking_error`, the one place this sign convention is written
+  (ticks without a reference are left out of the error metrics).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import NDArray
+
+from delay_tools.errors import BagError
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
+    from delay_tools.bags.signals import RunSignals
+
+__all__ = [
+    'COMMAND',
+    'DELAYED',
+    'ERROR_RULE',
+    'NS_PER_S',
+    'REFERENCE',
+    'STATES',
+    'Run',
+    'Window',
+    'align',
+    'parse_window',
+    'tracking_error',
+]
+
+FloatArray = NDArray[np.float64]
+STATES, DELAYED, REFERENCE, COMMAND = ('/joint_states', '/joint_states/delayed', '/reference',
+                                       '/joint_command')
+#: Nanoseconds per second (stamps and receive times are integer ns).
+NS_PER_S = 1_000_000_000
+#: The tracking-error rule as stated in every analysis result.
+ERROR_RULE = 'e = q - q_r (rad) at equal stamps of /joint_states and /reference'
+
+
+def tracking_error(position: ArrayLike, reference_position: ArrayLike) -> FloatArray:
+    """The tracking error ``e = q - q_r`` (rad): measured minus reference position.
+
+    Args:
+        position: ``q``, shape (K, n) (or any shape broadcasting with the reference).
+        reference_position: ``q_r`` at the same stamps, same shape.
+
+    Returns:
+        ``e``, float64 of the broadcast shape.
+    """
+    return np.asarray(position, dtype=np.float64) - np.asarray(reference_position,
+                                                                dtype=np.float64)
+
+
+# ---------------------------------------------------------------------------------- windows
+
+
+@dataclass(frozen=True)
+class Window:
+    """A time window in s of ``t`` (see the module rules); ``None`` = open end."""
+
+    start: float | None = None
+    end: float | None = None
+
+    @property
+    def label(self) -> str:
+        """``START:END`` as given (open ends left empty)."""
+        a = '' if self.start is None else f'{self.start:g}'
+        b = '' if self.end is None else f'{self.end:g}'
+        return f'{a}:{b}'
+
+
+def parse_window(text: str) -> Window:
+    """Parse ``START:END`` (s; either side may be empty) into a :class:`Window`.
+
+    Raises:
+        ValueError: Not of that form, not finite, negative, or END < START.
+
+    """
+    if text.count(':') != 1:
+        msg = f'window {text!r} is not START:END (seconds, e.g. 2:5, 8: or :1.5)'
+        raise ValueError(msg)
+    parts = []
+    for part in text.split(':'):
+        part = part.strip()
+        if not part:
+            parts.append(None)
+            continue
+        try:
+            value = float(part)
+        except ValueError:
+            msg = f'window {text!r}: {part!r} is not a number of seconds'
+            raise ValueError(msg) from None
+        if not math.isfinite(value) or value < 0:
+            msg = f'window {text!r}: {part!r} must be a finite time >= 0 s'
+            raise ValueError(msg)
+        parts.append(value)
+    start, end = parts
+    if start is not None and end is not None and end < start:
+        msg = f'window {text!r}: END {end:g} s is before START {start:g} s'
+        raise ValueError(msg)
+    return Window(start, end)
+
+
+# ---------------------------------------------------------------------------------- aligned run
+
+
+@dataclass
+class Run:
+    """The loop signals aligned on the ``/joint_states`` ticks (K ticks, n joints).
+
+    ``t`` (K,) s from the first stamp; ``position``/``velocity``/``effort`` (K, n) from
+    ``/joint_states``; ``reference_*`` and ``error`` (K, n), NaN at ticks without a reference;
+    ``has_reference`` (K,) bool; ``command`` (K, n) the ``/joint_command`` effort at equal stamps
+    (NaN where none).
+    """
+
+    names: tuple[str, ...]
+    stamp_ns: NDArray[np.int64]
+    t: FloatArray
+    position: FloatArray
+    velocity: FloatArray
+    effort: FloatArray
+    reference_position: FloatArray
+    reference_velocity: FloatArray
+    reference_acceleration: FloatArray
+    has_reference: NDArray[np.bool_]
+    error: FloatArray
+    command: FloatArray
+    log_time_ns: NDArray[np.int64]
+    duplicate_stamps: int = 0
+
+    @property
+    def dt(self) -> float | None:
+        """Median sample period (s), ``None`` with fewer than two ticks."""
+        if len(self.stamp_ns) < 2:
+            return None
+        return float(np.median(np.diff(self.stamp_ns))) / NS_PER_S
+
+    def mask(self, window: Window | None) -> NDArray[np.bool_]:
+        """Ticks inside ``window`` (every tick for ``None``)."""
+        if window is None:
+            return np.ones(len(self.t), dtype=bool)
+        rel = self.stamp_ns - (self.stamp_ns[0] if len(self.stamp_ns) else 0)
+        sel = np.ones(len(rel), dtype=bool)
+        if window.start is not None:
+            sel &= rel >= round(window.start * NS_PER_S)
+        if window.end is not None:
+            sel &= rel <= round(window.end * NS_PER_S)
+        return sel
+
+
+def _on_stamps(stamps: NDArray[np.int64], other_stamps: NDArray[np.int64],
+               values: FloatArray, n: int) -> tuple[FloatArray, NDArray[np.bool_]]:
+    """``values`` (M, n) of the rows whose stamp equals each of ``stamps`` (NaN where none)."""
+    out = np.full((len(stamps), n), np.nan)
+    if len(other_stamps) == 0:
+        return out, np.zeros(len(stamps), dtype=bool)
+    order = np.argsort(other_stamps, kind='stable')
+    sorted_stamps = other_stamps[order]
+    pos = np.searchsorted(sorted_stamps, stamps)
+    pos_c = np.minimum(pos, len(sorted_stamps) - 1)
+    hit = sorted_stamps[pos_c] == stamps
+    out[hit] = values[order[pos_c[hit]]]
+    return out, hit
+
+
+def align(signals: RunSignals) -> Run:
+    """Align ``/reference`` and ``/joint_command`` on the ``/joint_states`` ticks.
+
+    Raises:
+        BagError: The bag has no ``/joint_states`` topic, or ``/reference`` lacks a joint.
+
+    """
+    states = signals.series.get(STATES)
+    if states is None:
+        msg = f'{signals.path}: bag has no {STATES} (sensor_msgs/JointState) topic'
+        raise BagError(msg)
+    names = states.names
+    n = len(names)
+    stamps = states.stamp_ns
+    keep = np.arange(len(stamps))
+    duplicates = 0
+    if len(stamps) > 1 and not (np.diff(stamps) > 0).all():
+        order = np.argsort(stamps, kind='stable')
+        uniq = np.concatenate(([True], np.diff(stamps[order]) > 0))
+        duplicates = int((~uniq).sum())
+        keep = order[uniq]
+        stamps = stamps[keep]
+    position = states.position[keep]
+    reference = signals.series.get(REFERENCE)
+    ref = {key: np.full((len(stamps), n), np.nan) for key in ('position', 'velocity', 'effort')}
+    has_ref = np.zeros(len(stamps), dtype=bool)
+    if reference is not None:
+        try:
+            cols = [reference.names.index(j) for j in names]
+        except ValueError:
+            msg = (f'{signals.path}: {REFERENCE} names {reference.names} do not cover the joints '
+                   f'{names} of {STATES}')
+            raise BagError(msg) from None
+        for key in ref:
+            ref[key], has_ref = _on_stamps(stamps, reference.stamp_ns,
+                                           getattr(reference, key)[:, cols], n)
+    command_series = signals.series.get(COMMAND)
+    command = np.full((len(stamps), n), np.nan)
+    if command_series is not None and set(names) <= set(command_series.names):
+        cols = [command_series.names.index(j) for j in names]
+        command, _ = _on_stamps(stamps, command_series.stamp_ns, command_series.effort[:, cols],
+                                n)
+    t = (stamps - stamps[0]) / NS_PER_S if len(stamps) else np.zeros(0)
+    return Run(names=names, stamp_ns=stamps, t=t, position=position,
+               velocity=states.velocity[keep], effort=states.effort[keep],
+               reference_position=ref['position'], reference_velocity=ref['velocity'],
+               reference_acceleration=ref['effort'], has_reference=has_ref,
+               error=tracking_error(position, ref['position']), command=command,
+               log_time_ns=states.log_time_ns[keep], duplicate_stamps=duplicates)
