@@ -36,6 +36,7 @@ __all__ = [
     'Run',
     'Window',
     'align',
+    'match_stamps',
     'parse_window',
     'tracking_error',
 ]
@@ -161,18 +162,28 @@ class Run:
         return sel
 
 
+def match_stamps(stamps: NDArray[np.int64],
+                 other_stamps: NDArray[np.int64]) -> tuple[NDArray[np.intp], NDArray[np.bool_]]:
+    """Pair each of ``stamps`` (K,) with a row of ``other_stamps`` (M,) that has the same stamp.
+
+    Returns:
+        ``index`` (K,) into ``other_stamps`` (the first such row in file order; meaningless where
+        there is none) and ``hit`` (K,) bool, true where there is one.
+    """
+    if len(other_stamps) == 0:
+        return np.zeros(len(stamps), dtype=np.intp), np.zeros(len(stamps), dtype=bool)
+    order = np.argsort(other_stamps, kind='stable')
+    sorted_stamps = other_stamps[order]
+    pos = np.minimum(np.searchsorted(sorted_stamps, stamps), len(sorted_stamps) - 1)
+    return order[pos], sorted_stamps[pos] == stamps
+
+
 def _on_stamps(stamps: NDArray[np.int64], other_stamps: NDArray[np.int64],
                values: FloatArray, n: int) -> tuple[FloatArray, NDArray[np.bool_]]:
     """``values`` (M, n) of the rows whose stamp equals each of ``stamps`` (NaN where none)."""
     out = np.full((len(stamps), n), np.nan)
-    if len(other_stamps) == 0:
-        return out, np.zeros(len(stamps), dtype=bool)
-    order = np.argsort(other_stamps, kind='stable')
-    sorted_stamps = other_stamps[order]
-    pos = np.searchsorted(sorted_stamps, stamps)
-    pos_c = np.minimum(pos, len(sorted_stamps) - 1)
-    hit = sorted_stamps[pos_c] == stamps
-    out[hit] = values[order[pos_c[hit]]]
+    index, hit = match_stamps(stamps, other_stamps)
+    out[hit] = values[index[hit]]
     return out, hit
 
 

@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from delay_tools.analysis.align import DELAYED, NS_PER_S, STATES
+from delay_tools.analysis.align import DELAYED, NS_PER_S, STATES, match_stamps
 
 if TYPE_CHECKING:
     from delay_tools.analysis.align import Run
@@ -153,11 +153,8 @@ def channel_delays(signals: RunSignals, run: Run) -> Channel | None:
         running_max = np.maximum.accumulate(released_stamps)
         reorderings = int(np.count_nonzero(released_stamps[1:] < running_max[:-1]))
     # Wall clock: receipt of the delayed copy minus receipt of the original measurement.
-    order = np.argsort(states.stamp_ns, kind='stable')
-    sorted_stamps = states.stamp_ns[order]
-    pos = np.minimum(np.searchsorted(sorted_stamps, stamp), len(sorted_stamps) - 1)
-    matched = sorted_stamps[pos] == stamp if len(sorted_stamps) else np.zeros(n, dtype=bool)
-    receipt = np.where(matched, delayed.log_time_ns - states.log_time_ns[order[pos]], -1)
+    original, matched = match_stamps(stamp, states.stamp_ns)
+    receipt = np.where(matched, delayed.log_time_ns - states.log_time_ns[original], -1)
     hop = delayed.log_time_ns - states.log_time_ns if n == len(states.stamp_ns) \
         else np.full(n, -1, dtype=np.int64)
     dt_ns = round(run.dt * NS_PER_S) if run.dt else None

@@ -6,13 +6,13 @@
 
 from __future__ import annotations
 
-import json
 import math
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from delay_tools.analysis.align import NS_PER_S
+from delay_tools.bags.signals import parse_json_value
 
 if TYPE_CHECKING:
     from delay_tools.analysis.align import Run
@@ -79,7 +79,7 @@ def loop_facts(signals: RunSignals, run: Run) -> dict[str, Any]:
         else None
     facts['plant_status'] = diag.get('message')
     check = signals.metadata.get('delay_loop_check', {})
-    facts['count_check_ok'] = _json_value(check.get('ok')) if check else None
+    facts['count_check_ok'] = parse_json_value(check.get('ok')) if check else None
     return facts
 
 
@@ -91,12 +91,3 @@ def _num(text: str | None) -> float | None:
     except ValueError:
         return None
     return value if math.isfinite(value) else None
-
-
-def _json_value(text: str | None) -> Any:
-    if text is None:
-        return None
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError:
-        return text

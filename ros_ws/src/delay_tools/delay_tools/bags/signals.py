@@ -57,6 +57,7 @@ __all__ = [
     'JointStateSeries',
     'RunSignals',
     'load_signals',
+    'parse_json_value',
 ]
 
 FloatArray = NDArray[np.float64]
@@ -140,13 +141,20 @@ class RunSignals:
     def manifest(self) -> dict[str, object]:
         """The run manifest with JSON values decoded."""
         raw = self.metadata.get('delay_loop_manifest', {})
-        out: dict[str, object] = {}
-        for key, value in raw.items():
-            try:
-                out[key] = json.loads(value)
-            except json.JSONDecodeError:
-                out[key] = value
-        return out
+        return {key: parse_json_value(value) for key, value in raw.items()}
+
+
+def parse_json_value(text: str | None) -> Any:
+    """A metadata value decoded as JSON, the text itself if it is not JSON, ``None`` for ``None``.
+
+    (MCAP metadata records map strings to strings; the recorder writes JSON values.)
+    """
+    if text is None:
+        return None
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        return text
 
 
 class _Batch:
