@@ -13,7 +13,8 @@ message. Measured with ``python -m delay_tools.bench.analysis --ticks 20000 --re
 (100 001 messages, zstd; medians): the former hand-written MCAP parser read the bag in 0.047 s
 (0.062 s read + analysed, 1.60 M msg/s); :func:`read_blocks` reads it in 0.068 s (0.084 s,
 1.19 M msg/s; 1.35x), while the library's per-message ``iter_messages(log_time_order=True)``
-alone takes 0.69 s (15x). So the per-chunk arrays are kept, here only.
+alone takes 0.69 s (15x). Run interleaved with the old code on a busy machine (medians of 5):
+0.085-0.128 s before, 0.091-0.135 s after. So the per-chunk arrays are kept, here only.
 """
 
 from __future__ import annotations
