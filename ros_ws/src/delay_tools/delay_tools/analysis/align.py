@@ -92,7 +92,7 @@ def parse_window(text: str) -> Window:
     if text.count(':') != 1:
         msg = f'window {text!r} is not START:END (seconds, e.g. 2:5, 8: or :1.5)'
         raise ValueError(msg)
-    parts = []
+    parts: list[float | None] = []
     for part in text.split(':'):
         part = part.strip()
         if not part:

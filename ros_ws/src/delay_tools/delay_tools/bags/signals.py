@@ -453,9 +453,9 @@ def _assemble(path: Path, sink: _Sink, metadata: dict[str, dict[str, str]], stor
             raw_diag.extend((*d, topic) for d in acc.diag)
     raw_diag.sort(key=lambda d: (d[1], d[0]))
     plant: dict[str, str] = {}
-    for seq, log, _pub, data, topic in raw_diag:
+    for seq, log, _pub, raw, topic in raw_diag:
         try:
-            stamp, statuses = decode_diagnostic_array(data)
+            stamp, statuses = decode_diagnostic_array(raw)
         except (ValueError, struct.error, UnicodeDecodeError) as exc:
             msg = f'{topic}: message {seq} is not a valid DiagnosticArray ({exc}); corrupt bag'
             raise BagError(msg) from None
