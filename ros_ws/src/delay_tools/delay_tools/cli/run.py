@@ -50,7 +50,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 def _write_report(bag: Path) -> tuple[str, dict | None]:
     """Analyse ``bag`` and write its report beside it; (report path, verdict)."""
     from delay_tools.analysis.analyze import analyze_bag
-    from delay_tools.cli.analyze import report_dir, write_report  # -> analysis.report once moved
+    from delay_tools.analysis.report import report_dir, write_report
     analysis = analyze_bag(bag)
     report = write_report(analysis, report_dir(bag))
     return str(report), analysis.summary.get('verdict')
