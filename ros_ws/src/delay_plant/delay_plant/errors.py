@@ -13,3 +13,11 @@ class ModelError(PlantError, ValueError):
 
 class CommandError(PlantError, ValueError):
     """A joint command cannot be applied (names, lengths or values do not fit)."""
+
+
+class JointStateError(PlantError, ValueError):
+    """A JointState's joint names do not fit the model (duplicates, missing or foreign names)."""
+
+
+class LockstepError(PlantError):
+    """The lockstep protocol is broken: a command for another tick, or none before the deadline."""

@@ -11,28 +11,15 @@ from numpy.typing import ArrayLike, NDArray
 from .errors import CommandError, ModelError
 from .integrator import rk4_step
 from .models import PlantModel
+from .timebase import period_ns_from_rate, seconds_from_ns
 
 FloatArray = NDArray[np.float64]
 
 
-def period_ns_from_rate(rate_hz: float) -> int:
-    """Control period in integer nanoseconds for ``rate_hz``.
+#: Integer ns -> float s; kept under this name for its importers (see :mod:`.timebase`).
+ns_to_s = seconds_from_ns
 
-    Raises:
-        ModelError: if the rate is not positive or 1e9 / rate_hz is not an integer number of ns.
-    """
-    if not (np.isfinite(rate_hz) and rate_hz > 0):
-        raise ModelError(f'rate_hz must be a finite number > 0, got {rate_hz!r}')
-    period = 1e9 / rate_hz
-    period_ns = int(round(period))
-    if period_ns <= 0 or abs(period - period_ns) > 1e-6:
-        raise ModelError(f'rate_hz={rate_hz!r} gives a period of {period!r} ns, not a whole number')
-    return period_ns
-
-
-def ns_to_s(t_ns: int) -> float:
-    """Integer nanoseconds to float seconds (the one conversion every module uses)."""
-    return t_ns * 1e-9
+__all__ = ['FloatArray', 'PlantStepper', 'ns_to_s', 'period_ns_from_rate']
 
 
 @dataclass(frozen=True)
@@ -93,6 +80,6 @@ class PlantStepper:
 
     def step(self, t_ns: int, state: FloatArray, applied_effort: FloatArray) -> FloatArray:
         """State at ``t_ns + period_ns`` from ``state`` at ``t_ns`` with the (saturated) effort held."""
-        return rk4_step(self.model.derivative, ns_to_s(t_ns), state, applied_effort,
-                        ns_to_s(self.period_ns), substeps=self.substeps,
+        return rk4_step(self.model.derivative, seconds_from_ns(t_ns), state, applied_effort,
+                        seconds_from_ns(self.period_ns), substeps=self.substeps,
                         scalar=bool(getattr(self.model, 'scalar_state', False)))
