@@ -8,6 +8,10 @@ Modes: ``lockstep`` (default) publishes tick k and waits for the command stamped
 integrates to t_{k+1}; a command for another tick, or none within ``command_timeout`` seconds of
 wall time, stops the run with an error naming the silent node. ``realtime`` steps on a wall-clock
 timer and applies the latest valid command (zero-order hold).
+
+The protocol itself (ticks, deadline, watchdog, which node is silent) is
+:class:`delay_plant.protocol.PlantProtocol`; this module translates messages, parameters and timers
+into its calls.
 """
 
 from __future__ import annotations
@@ -19,7 +23,7 @@ from typing import Any, Sequence
 
 import numpy as np
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
@@ -30,13 +34,15 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from .errors import CommandError, PlantError
+from .errors import CommandError, LockstepError, PlantError
 from .model_parameters import declare_model_parameters, model_overrides
 from .models import make_model
 from .plant import PlantStepper
+from .protocol import PlantProtocol, check_mode
+from .ros_common import check_unique_names, diagnostic_array, loop_qos, ns_from_stamp, \
+    reorder_to_joints, run_node, stamp_from_ns, steady_clock
 from .sensor import NoiseModel, NoiseSource
-from .ros_common import loop_qos, ns_from_stamp, set_ros_environment_defaults, \
-    stamp_from_ns, steady_clock
+from .timebase import ns_from_seconds, rate_from_period_ns, seconds_from_ns
 
 
 def _descriptor(description: str, *, read_only: bool = True, float_range: tuple | None = None,
@@ -116,8 +122,7 @@ class PlantNode(Node):
         model_name = str(gp('model').value)
         overrides = model_overrides(self, model_name)
         self.mode = str(gp('mode').value)
-        if self.mode not in ('lockstep', 'realtime'):
-            raise PlantError(f"parameter mode must be 'lockstep' or 'realtime', got {self.mode!r}")
+        check_mode(self.mode)
         self.model = make_model(model_name, overrides)
         self.stepper = PlantStepper.create(
             self.model, rate_hz=float(gp('rate_hz').value), substeps=int(gp('substeps').value),
@@ -138,13 +143,8 @@ class PlantNode(Node):
         self.last_ticks = int(round(float(gp('duration').value) * float(gp('rate_hz').value)))
         self.command_timeout = float(gp('command_timeout').value)
         self.startup_timeout = float(gp('startup_timeout').value)
-        self.tick = 0
-        self.awaiting = False
-        self.deadline = 0.0
         self.started_wall = 0.0
         self.wall_seconds = 0.0
-        self.rejected = 0
-        self.published = 0
         self.finished: Future = Future()
         self.error: str | None = None
 
@@ -157,9 +157,12 @@ class PlantNode(Node):
             if self.noise.model.kind != 'none' else None
         self.command_topic = str(gp('command_topic').value)
         self.command_pairing = str(gp('command_pairing').value)
-        if self.command_pairing not in ('stamp', 'sequence'):
-            raise PlantError(f"parameter command_pairing must be 'stamp' or 'sequence', "
-                             f"got {self.command_pairing!r}")
+        self.protocol = PlantProtocol(
+            mode=self.mode, period_ns=self.stepper.period_ns, last_ticks=self.last_ticks,
+            command_timeout=self.command_timeout, command_pairing=self.command_pairing,
+            command_topic=self.command_topic,
+            watchdog_periods=int(gp('watchdog_periods').value),
+            max_command_age_ns=ns_from_seconds(float(gp('max_command_age').value)))
         self.command_source = str(gp('command_source').value)
         if self.command_source not in ('joint_command', 'effort_controller'):
             raise PlantError(f"parameter command_source must be 'joint_command' or "
@@ -171,7 +174,6 @@ class PlantNode(Node):
                                                         int(gp('qos_depth').value), history=False))
         # Who answered what: the other nodes' /diagnostics (1 Hz) carry their counters, which
         # name the silent node after a timeout without a per-tick subscription here.
-        self.relay_released: int | None = None
         self.diag_sub = self.create_subscription(DiagnosticArray, '/diagnostics',
                                                  self._on_diagnostics, qos)
         order = [str(j) for j in gp('effort_joint_order').value if str(j)] or self.joint_names
@@ -185,14 +187,7 @@ class PlantNode(Node):
                              f"got {self.safe_effort!r}")
         if self.safe_effort == 'gravity' and not hasattr(self.model, 'gravity'):
             raise PlantError(f'safe_effort gravity: model {self.model.name} has no gravity term')
-        self.watchdog_periods = int(gp('watchdog_periods').value)
         self.max_abs_command = float(gp('max_abs_command').value)
-        self.max_command_age_ns = int(float(gp('max_command_age').value) * 1e9)
-        self.last_command_tick = 0
-        self.watchdog_active = False
-        self.watchdog_episodes = 0
-        self.watchdog_ticks = 0
-        self.step_wall: list[float] = []
         # Only subscribed when it can be used: every entity costs the executor on each tick.
         self.effort_sub = self.create_subscription(
             Float64MultiArray, '/effort_controller/commands', self._on_effort_array, qos) \
@@ -201,6 +196,32 @@ class PlantNode(Node):
         self._startup_began = time.monotonic()
         self._wait_timer = self.create_timer(0.01, self._wait_for_graph, clock=steady_clock())
         self._watchdog = None
+
+    # -- the protocol's counters, as the node's attributes ---------------------------------------
+    @property
+    def tick(self) -> int:
+        """The current tick k (t_k = k * period)."""
+        return self.protocol.tick
+
+    @property
+    def published(self) -> int:
+        """Ticks published."""
+        return self.protocol.published
+
+    @property
+    def rejected(self) -> int:
+        """Commands rejected."""
+        return self.protocol.rejected
+
+    @property
+    def watchdog_episodes(self) -> int:
+        """Realtime: times the watchdog took over."""
+        return self.protocol.watchdog_episodes
+
+    @property
+    def watchdog_ticks(self) -> int:
+        """Realtime: periods the safe effort was applied."""
+        return self.protocol.watchdog_ticks
 
     # -- start-up -------------------------------------------------------------------------------
     def _graph_ready(self) -> tuple[bool, str]:
@@ -232,21 +253,20 @@ class PlantNode(Node):
         self._wait_timer.cancel()
         self.get_logger().info(
             f'graph matched after {time.monotonic() - self._startup_began:.2f} s; '
-            f'{self.mode} run of {self.last_ticks} periods at {1e9 / self.stepper.period_ns:g} Hz')
+            f'{self.mode} run of {self.last_ticks} periods at '
+            f'{rate_from_period_ns(self.stepper.period_ns):g} Hz')
         self.started_wall = time.monotonic()
         if self.mode == 'lockstep':
             self._watchdog = self.create_timer(0.05, self._check_deadline, clock=steady_clock())
             self._publish_tick()
         else:
-            self._watchdog = self.create_timer(self.stepper.period_ns * 1e-9, self._realtime_step,
+            self._watchdog = self.create_timer(seconds_from_ns(self.stepper.period_ns),
+                                              self._realtime_step,
                                               clock=steady_clock())
 
     # -- publishing ----------------------------------------------------------------------------
-    def _t_ns(self) -> int:
-        return self.tick * self.stepper.period_ns
-
     def _publish_tick(self) -> None:
-        t_ns = self._t_ns()
+        t_ns = self.protocol.t_ns
         stamp = stamp_from_ns(t_ns)
         n = self.stepper.n_joints
         self.clock_pub.publish(Clock(clock=stamp))
@@ -258,13 +278,11 @@ class PlantNode(Node):
         if self.truth_pub is not None:
             msg.position = self.state[:n].tolist()
             self.truth_pub.publish(msg)  # ground truth first, then the sensor's reading
-            msg.position = (self.state[:n] + self.noise.sample(t_ns * 1e-9)).tolist()
+            msg.position = (self.state[:n] + self.noise.sample(seconds_from_ns(t_ns))).tolist()
         else:
             msg.position = self.state[:n].tolist()
         self.state_pub.publish(msg)
-        self.published += 1
-        self.awaiting = True
-        self.deadline = time.monotonic() + self.command_timeout
+        self.protocol.tick_published(time.monotonic())
 
     # -- commands ------------------------------------------------------------------------------
     def _parse_command(self, msg: JointState) -> tuple[int, list[float]]:
@@ -273,15 +291,11 @@ class PlantNode(Node):
         effort = list(msg.effort)
         if not names:
             raise CommandError('/joint_command has no joint names')
-        if len(set(names)) != len(names):
-            raise CommandError(f'/joint_command has duplicate joint names {names}')
+        check_unique_names(names, topic='/joint_command', error=CommandError)
         if len(effort) != n:
             raise CommandError(f'/joint_command effort has {len(effort)} entries, expected {n}')
-        if names != self.joint_names:
-            if sorted(names) != sorted(self.joint_names) or len(names) != n:
-                raise CommandError(f'/joint_command names {names} do not match the model\'s '
-                                   f'{self.joint_names}')
-            effort = [effort[names.index(j)] for j in self.joint_names]
+        effort, = reorder_to_joints(names, self.joint_names, effort, topic='/joint_command',
+                                    error=CommandError)
         if not all(math.isfinite(v) for v in effort):
             raise CommandError(f'/joint_command effort is not finite: {effort}')
         if any(abs(v) > self.max_abs_command for v in effort):
@@ -289,20 +303,14 @@ class PlantNode(Node):
                                f'{self.max_abs_command:g} (absurd, not saturated)')
         stamp_ns = ns_from_stamp(msg.header.stamp)
         if self.mode == 'realtime':
-            now = self._t_ns()
-            if stamp_ns > now:
-                raise CommandError(f'/joint_command stamp {stamp_ns * 1e-9:.6f} s is in the future '
-                                   f'(now {now * 1e-9:.6f} s)')
-            if now - stamp_ns > self.max_command_age_ns:
-                raise CommandError(f'/joint_command stamp {stamp_ns * 1e-9:.6f} s is older than '
-                                   f'max_command_age ({self.max_command_age_ns * 1e-9:g} s)')
+            self.protocol.check_command_stamp(stamp_ns)
         return stamp_ns, effort
 
     def _on_effort_array(self, msg: Float64MultiArray) -> None:
         """ros2_control-style input: efforts in ``effort_joint_order``; no stamp, so in lockstep
         (with ``command_source:=effort_controller``) it is the command of the awaited tick."""
         if self.mode == 'lockstep' and self.command_source != 'effort_controller':
-            self.rejected += 1
+            self.protocol.rejected += 1
             self.get_logger().warn('rejected /effort_controller/commands: in lockstep the plant '
                                    'takes /joint_command (set command_source:=effort_controller)',
                                    throttle_duration_sec=1.0)
@@ -313,28 +321,28 @@ class PlantNode(Node):
             if len(data) != len(order):
                 raise CommandError(f'/effort_controller/commands has {len(data)} entries, '
                                    f'expected {len(order)} ({order})')
-            effort = [data[order.index(j)] for j in self.joint_names]
+            effort, = reorder_to_joints(order, self.joint_names, data, error=CommandError)
             if not all(math.isfinite(v) for v in effort):
                 raise CommandError(f'/effort_controller/commands is not finite: {data}')
             if any(abs(v) > self.max_abs_command for v in effort):
                 raise CommandError(f'/effort_controller/commands {data} exceeds max_abs_command '
                                    f'{self.max_abs_command:g}')
         except CommandError as exc:
-            self.rejected += 1
+            self.protocol.rejected += 1
             self.get_logger().warn(f'rejected command: {exc}', throttle_duration_sec=1.0)
             return
-        self._apply_command(self._t_ns(), effort)
+        self._apply_command(self.protocol.t_ns, effort)
 
     def _on_command(self, msg: JointState) -> None:
         if self.mode == 'lockstep' and self.command_source != 'joint_command':
-            self.rejected += 1
+            self.protocol.rejected += 1
             self.get_logger().warn(f'rejected {self.command_topic}: command_source is '
                                    f'{self.command_source}', throttle_duration_sec=1.0)
             return
         try:
             stamp_ns, effort = self._parse_command(msg)
         except CommandError as exc:
-            self.rejected += 1
+            self.protocol.rejected += 1
             self.get_logger().warn(f'rejected command: {exc}', throttle_duration_sec=1.0)
             return
         self._apply_command(stamp_ns, effort)
@@ -342,113 +350,60 @@ class PlantNode(Node):
     def _apply_command(self, stamp_ns: int, effort: list[float]) -> None:
         if self.mode == 'realtime':
             self.applied = self.stepper.saturate(effort)
-            self.last_command_tick = self.tick
-            if self.watchdog_active:
-                self.watchdog_active = False
-                self.get_logger().info(f'watchdog: valid commands again at t = '
-                                       f'{self._t_ns() * 1e-9:.3f} s')
+            back = self.protocol.command_received()
+            if back is not None:
+                self.get_logger().info(back)
             return
-        wrong = stamp_ns != self._t_ns() if self.command_pairing == 'stamp' else \
-            stamp_ns > self._t_ns()
-        if not self.awaiting or wrong:
-            self._fail(f'lockstep: got a {self.command_topic} stamped {stamp_ns} ns while waiting '
-                       f'for tick {self._t_ns()} ns (awaiting={self.awaiting}); a second '
-                       f'controller or a replayed command is on this ROS_DOMAIN_ID?')
+        try:
+            more = self.protocol.accept(stamp_ns)
+        except LockstepError as exc:
+            self._fail(str(exc))
             return
-        self.awaiting = False
-        if self.tick >= self.last_ticks:
+        if not more:
             self._finish()
             return
         self.applied = self.stepper.saturate(effort)
-        self.state = self.stepper.step(self._t_ns(), self.state, self.applied)
-        self.tick += 1
+        self.state = self.stepper.step(self.protocol.t_ns, self.state, self.applied)
+        self.protocol.advance()
         self._publish_tick()
 
     def _realtime_step(self) -> None:
-        self.step_wall.append(time.monotonic())
-        if self.tick - self.last_command_tick > self.watchdog_periods:
-            if not self.watchdog_active:
-                self.watchdog_active = True
-                self.watchdog_episodes += 1
-                self.get_logger().warn(
-                    f'watchdog: no valid command for {self.watchdog_periods} periods at t = '
-                    f'{self._t_ns() * 1e-9:.3f} s; applying {self.safe_effort} effort')
+        safe, took_over = self.protocol.period_started(time.monotonic(), self.safe_effort)
+        if took_over is not None:
+            self.get_logger().warn(took_over)
+        if safe:
             n = self.stepper.n_joints
-            safe = self.model.gravity(self.state[:n]) if self.safe_effort == 'gravity' \
+            effort = self.model.gravity(self.state[:n]) if self.safe_effort == 'gravity' \
                 else np.zeros(n)  # type: ignore[attr-defined]
-            self.applied = self.stepper.saturate(safe)
-            self.watchdog_ticks += 1
+            self.applied = self.stepper.saturate(effort)
         if self.tick > 0:
-            self.state = self.stepper.step(self._t_ns() - self.stepper.period_ns, self.state,
-                                           self.applied)
+            self.state = self.stepper.step(self.protocol.t_ns - self.stepper.period_ns,
+                                           self.state, self.applied)
         self._publish_tick()
-        self.awaiting = False
-        if self.tick >= self.last_ticks:
+        if not self.protocol.period_ended():
             self._finish()
-            return
-        self.tick += 1
 
     # -- supervision ---------------------------------------------------------------------------
-    def _silent_node(self) -> str:
-        # A SIGKILLed node stays on the graph for the DDS lease (> 10 s): decide from what the
-        # relay reported it released (its /diagnostics): if the tick's delayed sample went out,
-        # the relay did its part and the controller is the silent one.
-        released = self.relay_released
-        if released is None or released <= self.tick:
-            return (f'the relay ({released if released is not None else "no"} samples released '
-                    f'on /joint_states/delayed for {self.tick + 1} ticks, by its diagnostics)')
-        if self.command_topic != '/joint_command':
-            return (f'the controller or the command relay (tick {self.tick} was released to the '
-                    f'controller, no command came back on {self.command_topic})')
-        return (f'the controller (tick {self.tick} was released on /joint_states/delayed, no '
-                '/joint_command came back)')
-
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
             if status.name == 'relay':
                 for kv in status.values:
                     if kv.key == 'relayed':
-                        self.relay_released = int(kv.value)
+                        self.protocol.relay_reported(int(kv.value))
 
     def _check_deadline(self) -> None:
-        if self.awaiting and time.monotonic() > self.deadline and not self.finished.done():
-            self._fail(f'lockstep: no /joint_command for tick {self.tick} (t = '
-                       f'{self._t_ns() * 1e-9:.6f} s) within {self.command_timeout} s: '
-                       f'{self._silent_node()} is silent')
+        late = self.protocol.deadline_missed(time.monotonic())
+        if late is not None and not self.finished.done():
+            self._fail(late)
 
     def _publish_diagnostics(self, level: bytes, message: str) -> None:
         wall = max(time.monotonic() - self.started_wall, 1e-9) if self.started_wall else 0.0
-        status = DiagnosticStatus(level=level, name='plant', message=message, hardware_id='sim')
-        status.values = [
-            KeyValue(key='ticks_published', value=str(self.published)),
-            KeyValue(key='periods_integrated', value=str(self.tick)),
-            KeyValue(key='commands_rejected', value=str(self.rejected)),
-            KeyValue(key='wall_seconds', value=f'{wall:.6f}'),
-            KeyValue(key='sim_seconds', value=f'{self._t_ns() * 1e-9:.9f}'),
-            KeyValue(key='mode', value=self.mode),
-            KeyValue(key='watchdog_episodes', value=str(self.watchdog_episodes)),
-            KeyValue(key='watchdog_ticks', value=str(self.watchdog_ticks)),
-        ]
-        status.values += [KeyValue(key=k, value=f'{v:.3f}')
-                          for k, v in self.period_statistics().items()]
-        diag = DiagnosticArray(status=[status])
-        diag.header.stamp = stamp_from_ns(self._t_ns())
-        self.diag_pub.publish(diag)
+        self.diag_pub.publish(diagnostic_array('plant', message, self.protocol.status_values(wall),
+                                               level=level, stamp_ns=self.protocol.t_ns))
 
     def period_statistics(self) -> dict[str, float]:
-        """Realtime: achieved rate and the wall-clock period's percentiles, microseconds."""
-        if len(self.step_wall) < 3:
-            return {}
-        periods = np.diff(np.asarray(self.step_wall)) * 1e6
-        target = self.stepper.period_ns * 1e-3
-        return {
-            'achieved_rate_hz': 1e6 / float(np.mean(periods)),
-            'period_p50_us': float(np.percentile(periods, 50)),
-            'period_p95_us': float(np.percentile(periods, 95)),
-            'period_p99_us': float(np.percentile(periods, 99)),
-            'period_max_us': float(np.max(periods)),
-            'jitter_p99_us': float(np.percentile(np.abs(periods - target), 99)),
-        }
+        """Realtime: achieved rate (Hz) and the wall-clock period's percentiles (microseconds)."""
+        return self.protocol.period_statistics()
 
     def _publish_status(self) -> None:
         if not self.finished.done():
@@ -461,15 +416,8 @@ class PlantNode(Node):
         wall = time.monotonic() - self.started_wall
         self.wall_seconds = wall
         self._publish_diagnostics(DiagnosticStatus.OK, 'finished')
-        self.get_logger().info(
-            f'finished: {self.published} ticks, {self.tick} periods in {wall:.3f} s wall '
-            f'({self.published / max(wall, 1e-9):.1f} steps/s, real-time factor '
-            f'{self._t_ns() * 1e-9 / max(wall, 1e-9):.2f}), {self.rejected} commands rejected')
-        if self.mode == 'realtime':
-            stats = self.period_statistics()
-            self.get_logger().info(
-                'realtime: ' + ', '.join(f'{k} {v:.1f}' for k, v in stats.items()) +
-                f'; watchdog episodes {self.watchdog_episodes} ({self.watchdog_ticks} periods)')
+        for line in self.protocol.summary(wall):
+            self.get_logger().info(line)
         self.finished.set_result(True)
 
     def _fail(self, reason: str) -> None:
@@ -481,34 +429,28 @@ class PlantNode(Node):
         self.finished.set_result(False)
 
 
-def main(args: Sequence[str] | None = None) -> int:
-    """Entry point: ``python -m delay_plant.plant_node --ros-args -p duration:=10.0``."""
-    set_ros_environment_defaults()
-    rclpy.init(args=args)
-    node = None
-    ok = False
+def _run(node: PlantNode) -> int:
+    """Spin until the run ends; a runtime fault fails it. Exit code 0 = completed, 1 = failed."""
     try:
-        try:
-            node = PlantNode()
-        except (PlantError, ParameterException, ValueError) as exc:
-            rclpy.logging.get_logger('plant').error(f'refusing to start: {exc}')
-            return 2
-        try:
-            rclpy.spin_until_future_complete(node, node.finished)
-        except (PlantError, ValueError) as exc:  # a runtime fault: report it like any failure
-            node._fail(f'runtime error: {exc}')
-        ok = bool(node.finished.done() and node.finished.result())
+        rclpy.spin_until_future_complete(node, node.finished)
+    except (PlantError, ValueError) as exc:  # a runtime fault: report it like any failure
+        node._fail(f'runtime error: {exc}')
+    ok = bool(node.finished.done() and node.finished.result())
+    try:
         # Let reliable readers acknowledge the last samples before the publishers go away.
         for pub in (node.clock_pub, node.state_pub, node.diag_pub, node.truth_pub):
             if pub is not None:
                 pub.wait_for_all_acked(Duration(seconds=2.0))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
     return 0 if ok else 1
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point: ``python -m delay_plant.plant_node --ros-args -p duration:=10.0``."""
+    return run_node('plant', PlantNode, _run, args=args,
+                    refuse=(PlantError, ParameterException, ValueError),
+                    refuse_while_running=False, interrupted=1)
 
 
 if __name__ == '__main__':
