@@ -16,20 +16,17 @@ from collections import deque
 from typing import Any, Deque, Sequence
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from delay_plant.model_parameters import declare_model_parameters, model_overrides
 from delay_plant.models import make_model
-from delay_plant.ros_common import diagnostic_array, loop_qos, ns_from_stamp, \
-    set_ros_environment_defaults, \
-    stamp_from_ns, steady_clock
+from delay_plant.ros_common import check_unique_names, diagnostic_array, loop_qos, \
+    ns_from_stamp, reorder_to_joints, run_node, stamp_from_ns, steady_clock
 
 from .errors import ControllerError, GainsError, LawError
 from .factory import LAW_FACTORIES, law_defaults, make_law, params_with_gains
@@ -80,14 +77,8 @@ def parse_joint_state(msg: JointState, joint_names: list[str]) -> Measurement:
     if len(position) != n or len(velocity) != n:
         raise LawError(f'position/velocity need {n} entries, got {len(position)} and '
                        f'{len(velocity)}')
-    if len(set(names)) != len(names):
-        raise LawError(f'duplicate joint names {names}')
-    if names != joint_names:
-        if sorted(names) != sorted(joint_names) or len(names) != n:
-            raise LawError(f'joint names {names} do not match the model\'s {joint_names}')
-        order = [names.index(j) for j in joint_names]
-        position = [position[i] for i in order]
-        velocity = [velocity[i] for i in order]
+    check_unique_names(names, error=LawError)
+    position, velocity = reorder_to_joints(names, joint_names, position, velocity, error=LawError)
     if not all(math.isfinite(v) for v in position + velocity):
         raise LawError(f'non-finite state: position {position}, velocity {velocity}')
     if any(abs(v) > MAX_ABS_STATE for v in position + velocity):
@@ -268,22 +259,8 @@ class ControllerNode(Node):
 
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point: ``python -m delay_controller.controller_node --ros-args -p kp:=[16.0,16.0]``."""
-    set_ros_environment_defaults()
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = ControllerNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ControllerError, GainsError, ParameterException, ValueError) as exc:
-        rclpy.logging.get_logger('controller').error(f'refusing to start: {exc}')
-        return 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node('controller', ControllerNode, args=args,
+                    refuse=(ControllerError, GainsError, ParameterException, ValueError))
 
 
 if __name__ == '__main__':

@@ -19,18 +19,16 @@ import threading
 import time
 from typing import Any, Sequence
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
-from delay_plant.ros_common import diagnostic_array, loop_qos, set_ros_environment_defaults, \
-    steady_clock
+from delay_plant.ros_common import diagnostic_array, loop_qos, run_node, steady_clock
 
 from delay_tools.bags.writer import BagWriter, qos_yaml
 from delay_tools.bags.cdr import has_header_first, header_stamp_ns, import_message_type
@@ -261,37 +259,35 @@ def main(args: Sequence[str] | None = None) -> int:
     SIGINT and SIGTERM do not tear the context down at once: the recorder first takes every
     message already delivered to its subscriptions, then checks the counts and closes the bag.
     """
-    set_ros_environment_defaults()
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = threading.Event()
-    for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, lambda *_: stop.set())
-    node = None
-    executor = None
-    ok = False
-    try:
-        node = RecorderNode()
+    executors: list[SingleThreadedExecutor] = []
+
+    def build() -> RecorderNode:
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(signum, lambda *_: stop.set())
+        return RecorderNode()
+
+    def run(node: RecorderNode) -> int:
         executor = SingleThreadedExecutor()
+        executors.append(executor)
         executor.add_node(node)
         while not node.finished.done() and not stop.is_set():
             executor.spin_once(timeout_sec=0.05)
         drain(executor, node, limit=float(node.get_parameter('drain_timeout').value))
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (DelayToolsError, ParameterException, ValueError) as exc:
-        rclpy.logging.get_logger('recorder').error(f'refusing to start: {exc}')
-        return 2
-    finally:
-        if node is not None:
-            try:
-                ok = node.verify()
-            finally:
-                node.close()
-                if executor is not None:
-                    executor.shutdown()
-                node.destroy_node()
-        rclpy.try_shutdown()
-    return 0 if ok else 1
+        return 0
+
+    def finish(node: RecorderNode) -> int:
+        try:
+            ok = node.verify()
+        finally:
+            node.close()
+            for executor in executors:
+                executor.shutdown()
+        return 0 if ok else 1
+
+    return run_node('recorder', build, run, args=args,
+                    refuse=(DelayToolsError, ParameterException, ValueError), finish=finish,
+                    init_kwargs={'signal_handler_options': SignalHandlerOptions.NO})
 
 
 if __name__ == '__main__':

@@ -13,16 +13,14 @@ from __future__ import annotations
 import sys
 from typing import Any, Sequence
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
-from delay_plant.ros_common import diagnostic_array, loop_qos, ns_from_stamp, \
-    set_ros_environment_defaults, steady_clock
+from delay_plant.ros_common import diagnostic_array, loop_qos, ns_from_stamp, run_node, \
+    steady_clock
 
 from delay_tools.bags.cdr import has_header_first, header_stamp_ns, import_message_type
 from delay_tools.loop.channel import Channel, ChannelModel
@@ -156,22 +154,8 @@ class RelayNode(Node):
 
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point: ``python -m delay_tools.relay_node --ros-args -p delay:=0.1``."""
-    set_ros_environment_defaults()
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = RelayNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (RelayError, ParameterException, ValueError) as exc:
-        rclpy.logging.get_logger('relay').error(f'refusing to start: {exc}')
-        return 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node('relay', RelayNode, args=args,
+                    refuse=(RelayError, ParameterException, ValueError))
 
 
 if __name__ == '__main__':
