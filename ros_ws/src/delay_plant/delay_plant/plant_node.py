@@ -265,6 +265,10 @@ class PlantNode(Node):
                                               clock=steady_clock())
 
     # -- publishing ----------------------------------------------------------------------------
+    def _t_ns(self) -> int:
+        """Simulation time of the current tick, ns."""
+        return self.protocol.t_ns
+
     def _publish_tick(self) -> None:
         t_ns = self.protocol.t_ns
         stamp = stamp_from_ns(t_ns)
