@@ -36,7 +36,8 @@ def test_foreign_or_missing_names_are_refused() -> None:
 def test_stamps_round_trip_and_diagnostics() -> None:
     for t_ns in (0, 1, 999_999_999, 1_000_000_000, 12 * 10**9 + 345):
         assert ns_from_stamp(stamp_from_ns(t_ns)) == t_ns
-    diag = diagnostic_array('plant', 'ok', {'a': 1, 'b': 'x'}, level=b'\x02', stamp_ns=1_500_000_000)
+    diag = diagnostic_array('plant', 'ok', {'a': 1, 'b': 'x'}, level=b'\x02',
+                            stamp_ns=1_500_000_000)
     status = diag.status[0]
     assert (status.name, status.message, status.level, status.hardware_id) == \
         ('plant', 'ok', b'\x02', 'sim')

@@ -141,7 +141,6 @@ class PlantNode(Node):
         self.state = np.concatenate((q0, qd0))
         self.applied = np.zeros(n)
         self.last_ticks = int(round(float(gp('duration').value) * float(gp('rate_hz').value)))
-        self.command_timeout = float(gp('command_timeout').value)
         self.startup_timeout = float(gp('startup_timeout').value)
         self.started_wall = 0.0
         self.wall_seconds = 0.0
@@ -156,10 +155,10 @@ class PlantNode(Node):
         self.truth_pub = self.create_publisher(JointState, '/joint_states/true', qos) \
             if self.noise.model.kind != 'none' else None
         self.command_topic = str(gp('command_topic').value)
-        self.command_pairing = str(gp('command_pairing').value)
         self.protocol = PlantProtocol(
             mode=self.mode, period_ns=self.stepper.period_ns, last_ticks=self.last_ticks,
-            command_timeout=self.command_timeout, command_pairing=self.command_pairing,
+            command_timeout=float(gp('command_timeout').value),
+            command_pairing=str(gp('command_pairing').value),
             command_topic=self.command_topic,
             watchdog_periods=int(gp('watchdog_periods').value),
             max_command_age_ns=ns_from_seconds(float(gp('max_command_age').value)))
@@ -195,7 +194,7 @@ class PlantNode(Node):
         self.status_timer = self.create_timer(1.0, self._publish_status, clock=steady_clock())
         self._startup_began = time.monotonic()
         self._wait_timer = self.create_timer(0.01, self._wait_for_graph, clock=steady_clock())
-        self._watchdog = None
+        self._watchdog: Any = None
 
     # -- the protocol's counters, as the node's attributes ---------------------------------------
     @property
@@ -377,8 +376,8 @@ class PlantNode(Node):
             self.get_logger().warn(took_over)
         if safe:
             n = self.stepper.n_joints
-            effort = self.model.gravity(self.state[:n]) if self.safe_effort == 'gravity' \
-                else np.zeros(n)  # type: ignore[attr-defined]
+            effort = (self.model.gravity(self.state[:n])  # type: ignore[attr-defined]
+                      if self.safe_effort == 'gravity' else np.zeros(n))
             self.applied = self.stepper.saturate(effort)
         if self.tick > 0:
             self.state = self.stepper.step(self.protocol.t_ns - self.stepper.period_ns,

@@ -8,7 +8,7 @@ JointState joint-name check and reorder (plant commands and controller measureme
 from __future__ import annotations
 
 import os
-from typing import Any, Callable, Sequence, TypeVar
+from typing import Any, Callable, Mapping, Sequence, TypeVar
 
 import rclpy
 from builtin_interfaces.msg import Time
@@ -62,8 +62,8 @@ def ns_from_stamp(stamp: Time) -> int:
     return int(stamp.sec) * NS_PER_S + int(stamp.nanosec)
 
 
-def diagnostic_array(name: str, message: str, values: dict[str, object], *, level: bytes = b'\x00',
-                     stamp_ns: int = 0) -> DiagnosticArray:
+def diagnostic_array(name: str, message: str, values: Mapping[str, object], *,
+                     level: bytes = b'\x00', stamp_ns: int = 0) -> DiagnosticArray:
     """A one-status DiagnosticArray (level OK by default) with ``values`` as key/value strings."""
     status = DiagnosticStatus(level=level, name=name, message=message, hardware_id='sim')
     status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
@@ -146,7 +146,7 @@ def run_node(name: str, build: Callable[[], NodeT], run: Callable[[NodeT], int] 
         The process exit code.
     """
     set_ros_environment_defaults()
-    rclpy.init(args=args, **(init_kwargs or {}))
+    rclpy.init(args=list(args) if args is not None else None, **(init_kwargs or {}))
     node: NodeT | None = None
     code = interrupted
     refused = False
