@@ -14,9 +14,9 @@ from rclpy.parameter import Parameter
 from delay_controller.controller_node import ControllerNode
 from delay_plant.plant_node import PlantNode
 from delay_tools.launch.parameters import node_parameters, scenario_manifest
+from delay_tools.loop.scenario import Scenario
 from delay_tools.recorder_node import RecorderNode
 from delay_tools.relay_node import RelayNode
-from delay_tools.loop.scenario import Scenario
 
 NODE_CLASSES = {'plant': PlantNode, 'relay': RelayNode, 'controller': ControllerNode,
                 'recorder': RecorderNode}

@@ -26,14 +26,14 @@ from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2 import Writer as RosbagsWriter
 from rosbags.typesys import Stores, get_typestore
 
-from delay_tools.bags import signals as signals_module
 from delay_tools.analysis.analyze import analyze, analyze_bag, parse_window
-from delay_tools.cli.analyze import add_parsers, main, manifest_differences
-from delay_tools.bags.writer import MANIFEST_NAME, BagWriter
-from delay_tools.errors import BagError
+from delay_tools.analysis.summary import format_summary, summarize
+from delay_tools.bags import signals as signals_module
 from delay_tools.bags.cdr import decode_clock, decode_diagnostic_array, decode_joint_state
 from delay_tools.bags.signals import load_signals
-from delay_tools.analysis.summary import format_summary, summarize
+from delay_tools.bags.writer import MANIFEST_NAME, BagWriter
+from delay_tools.cli.analyze import add_parsers, main, manifest_differences
+from delay_tools.errors import BagError
 
 TS = get_typestore(Stores.ROS2_JAZZY)
 T = TS.types

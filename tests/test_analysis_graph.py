@@ -9,12 +9,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from graph_harness import record_run
 
 from delay_tools.analysis.analyze import analyze_bag
 from delay_tools.loop.scenario import Scenario
 from delay_tools.loop.simulator import simulate
-
-from graph_harness import record_run
 
 pytestmark = [pytest.mark.graph, pytest.mark.timeout(300)]
 

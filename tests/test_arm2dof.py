@@ -46,7 +46,8 @@ def test_coriolis_equals_jt_d_jdot(variant) -> None:
 def test_jacobian_dot_is_the_time_derivative() -> None:
     q, qd = STATES[0], VELOCITIES[0]
     h = 1e-6
-    numeric = (arm2dof.nonminimal_jacobian(P, q + h * qd) - arm2dof.nonminimal_jacobian(P, q - h * qd)) / (2 * h)
+    numeric = (arm2dof.nonminimal_jacobian(P, q + h * qd)
+               - arm2dof.nonminimal_jacobian(P, q - h * qd)) / (2 * h)
     np.testing.assert_allclose(arm2dof.nonminimal_jacobian_dot(P, q, qd), numeric, atol=1e-8)
 
 

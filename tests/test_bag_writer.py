@@ -22,7 +22,6 @@ from rosbags.interfaces import QosDurability, QosHistory, QosReliability
 from rosbags.rosbag2.metadata import parse_qos
 from rosbags.typesys import Stores, get_typestore
 
-from delay_tools.bags.writer import DEFAULT_QOS_YAML, MANIFEST_NAME, BagWriter, qos_yaml
 from delay_tools.bags.reader import (
     mcap_files,
     read_manifest,
@@ -31,6 +30,7 @@ from delay_tools.bags.reader import (
     topic_counts,
     topic_types,
 )
+from delay_tools.bags.writer import DEFAULT_QOS_YAML, MANIFEST_NAME, BagWriter, qos_yaml
 from delay_tools.errors import BagError
 
 JS = 'sensor_msgs/msg/JointState'

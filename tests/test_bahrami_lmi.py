@@ -19,6 +19,8 @@ import math
 import numpy as np
 import pytest
 
+from delay_tools.dde.margin import exact_delay_margin
+from delay_tools.errors import LmiError
 from delay_tools.lmi.bahrami import (
     LMI_NAMES,
     LmiProblem,
@@ -35,8 +37,6 @@ from delay_tools.lmi.bahrami import (
     synthesize,
     system_matrices,
 )
-from delay_tools.dde.margin import exact_delay_margin
-from delay_tools.errors import LmiError
 
 PAPER = dict(beta1=1.7, beta2=260.0, delta1=100.0, delta2=100.0, h=0.1)
 REPAIRED = dict(beta1=1.7, beta2=0.01, delta1=100.0, delta2=100.0, h=10.0)

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from delay_tools.errors import RelayError, ScenarioError
 from delay_tools.loop.channel import Channel, ChannelModel
 from delay_tools.loop.delay_line import DelayLine
-from delay_tools.errors import RelayError, ScenarioError
 from delay_tools.loop.scenario import Scenario
 from delay_tools.loop.simulator import simulate
 

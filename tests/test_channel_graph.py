@@ -4,14 +4,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
 import pytest
+from graph_harness import run_graph
 
 from delay_tools.analysis.analyze import analyze_bag
 from delay_tools.bags.reader import read_messages
 from delay_tools.loop.scenario import Scenario
-
-from graph_harness import run_graph
 
 pytestmark = [pytest.mark.graph, pytest.mark.timeout(300)]
 

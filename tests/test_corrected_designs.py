@@ -23,14 +23,19 @@ from delay_controller.registry import make_law
 from delay_plant import arm2dof
 from delay_plant.models import make_model
 from delay_tools.dde.margin import exact_delay_margin
+from delay_tools.design.linearization import (
+    double_integrator,
+    error_dynamics_matrix,
+    frozen_abscissa,
+    input_matrix,
+    open_loop_growth,
+    pd_gain,
+    spectral_design,
+)
 from delay_tools.errors import LmiError
-from delay_tools.lmi.jensen import (JensenLmi, JensenLmiError, bahrami_vertices, certificate,
-                                    max_delay)
+from delay_tools.lmi.jensen import JensenLmi, JensenLmiError, bahrami_vertices, certificate, max_delay
 from delay_tools.loop.scenario import Scenario
 from delay_tools.loop.simulator import simulate
-from delay_tools.design.linearization import (double_integrator, error_dynamics_matrix,
-                                                frozen_abscissa, input_matrix, open_loop_growth,
-                                                pd_gain, spectral_design)
 
 PARAMS = arm2dof.Arm2DofParams()
 DOUBLE_INTEGRATOR = double_integrator(2)

@@ -7,7 +7,6 @@ the decay rate of a time-domain simulation.
 
 from __future__ import annotations
 
-import os
 from math import factorial
 
 import numpy as np
@@ -15,10 +14,20 @@ import pytest
 from scipy.special import lambertw
 
 from delay_plant.motor_joints import (
-    PUMA_DELAY, PUMA_GAINS, PUMA_JOINTS, PUMA_SIGMA, error_dynamics_coefficients)
+    PUMA_DELAY,
+    PUMA_GAINS,
+    PUMA_JOINTS,
+    PUMA_SIGMA,
+    error_dynamics_coefficients,
+)
 from delay_tools.dde.roots import (
-    DdeError, characteristic_matrix, delay_margin, rightmost_roots, spectral_abscissa,
-    stability_h_range)
+    DdeError,
+    characteristic_matrix,
+    delay_margin,
+    rightmost_roots,
+    spectral_abscissa,
+    stability_h_range,
+)
 
 
 @pytest.fixture(autouse=True, scope='module')

@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 
 from delay_tools.bags.cdr import header_stamp_ns
-from delay_tools.loop.delay_line import DelayLine
 from delay_tools.errors import RelayError
+from delay_tools.loop.delay_line import DelayLine
 
 MS = 1_000_000
 

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 import yaml
 
-from delay_tools.errors import GainsFileError
 from delay_controller.gains import FORMAT_VERSION, read_gains, write_gains
+from delay_tools.errors import GainsFileError
 
 JOINTS = ('joint1', 'joint2')
 

@@ -8,19 +8,17 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 
+from delay_controller.gains import read_gains
 from delay_plant.motor_joints import PUMA_GAINS, PUMA_JOINTS, error_dynamics_coefficients
+from delay_tools.cli.gomez import add_parsers, crossing_analysis, decay_h_intervals, joint_problem, main
 from delay_tools.dde import roots as dde_roots
 from delay_tools.lmi import gomez as gomez_lmi
-from delay_controller.gains import read_gains
-from delay_tools.cli.gomez import (
-    add_parsers, crossing_analysis, decay_h_intervals, joint_problem, main)
 from delay_tools.papers.gomez import JOINT_KEYS, analytic_results, format_table
 
 

@@ -15,11 +15,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from delay_tools.papers.gomez_experiment import CONTROLLERS, compare, experiment_scenario, run_metrics, \
-    series_from_bag, series_from_simulation
-
 from graph_harness import run_graph
+
+from delay_tools.papers.gomez_experiment import (
+    CONTROLLERS,
+    compare,
+    experiment_scenario,
+    run_metrics,
+    series_from_bag,
+    series_from_simulation,
+)
 
 pytestmark = [pytest.mark.graph, pytest.mark.timeout(400)]
 

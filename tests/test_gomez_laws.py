@@ -12,8 +12,7 @@ from delay_controller.laws.delay_based import delay_based_voltage_paper as delay
 from delay_controller.laws.pd import pd_voltage_paper as pd_voltage
 from delay_controller.references import TrapezoidalProfile
 from delay_plant.integrator import rk4_step
-from delay_plant.motor_joints import (
-    PUMA_DELAY, PUMA_GAINS, feedforward_voltage, make_motor_joints)
+from delay_plant.motor_joints import PUMA_DELAY, PUMA_GAINS, feedforward_voltage, make_motor_joints
 
 MS = 1_000_000  # ns
 

@@ -6,12 +6,25 @@ import numpy as np
 import pytest
 
 from delay_plant.motor_joints import (
-    PUMA_DELAY, PUMA_GAINS, PUMA_JOINTS, PUMA_SIGMA, disturbance_bound,
-    error_dynamics_coefficients)
+    PUMA_DELAY,
+    PUMA_GAINS,
+    PUMA_JOINTS,
+    PUMA_SIGMA,
+    disturbance_bound,
+    error_dynamics_coefficients,
+)
 from delay_tools.dde import roots as dde_roots
 from delay_tools.lmi.gomez import (
-    LmiArgumentError, check_theorem4, closed_loop_matrices, hurwitz_margin, lmi_matrix, max_h,
-    min_mu, mu_bound, solve_theorem4)
+    LmiArgumentError,
+    check_theorem4,
+    closed_loop_matrices,
+    hurwitz_margin,
+    lmi_matrix,
+    max_h,
+    min_mu,
+    mu_bound,
+    solve_theorem4,
+)
 
 SIGMA, H = PUMA_SIGMA, PUMA_DELAY            # 0.2 1/s, 0.1 s (paper, Sec. 3)
 

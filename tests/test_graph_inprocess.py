@@ -8,14 +8,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from graph_harness import record_run, run_graph
 
 from delay_controller.controller_node import ControllerNode
 from delay_tools.bags.reader import read_messages
-from delay_tools.loop.scenario import Scenario
 from delay_tools.bags.signals import load_signals
+from delay_tools.loop.scenario import Scenario
 from delay_tools.loop.simulator import simulate
-
-from graph_harness import record_run, run_graph
 
 pytestmark = [pytest.mark.graph, pytest.mark.timeout(300)]
 

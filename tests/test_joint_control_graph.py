@@ -6,15 +6,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from graph_harness import run_graph
 
 from delay_controller.errors import LawError
 from delay_controller.registry import make_law
 from delay_plant.models import make_model
-from delay_tools.loop.scenario import Scenario
 from delay_tools.bags.signals import load_signals
+from delay_tools.loop.scenario import Scenario
 from delay_tools.loop.simulator import simulate
-
-from graph_harness import run_graph
 
 pytestmark = [pytest.mark.graph, pytest.mark.timeout(300)]
 

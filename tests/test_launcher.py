@@ -159,6 +159,7 @@ def test_bad_arguments_exit_2_with_the_parameter_named(tmp_path) -> None:
 def test_bag_reads_with_the_javascript_mcap_libraries_foxglove_uses(launched) -> None:
     """@mcap/core + @foxglove/rosmsg2-serialization decode every message like rosbags does."""
     import shutil
+
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
 

@@ -9,8 +9,16 @@ import pytest
 from delay_controller.errors import LawError
 from delay_controller.laws.base import Command, Measurement, tracking_error
 from delay_controller.registry import (
-    LAW_PARAMETERS, LAWS, MODEL_TYPES, law_defaults, law_names, law_spec, make_law,
-    parameter_table, per_joint_parameters)
+    LAW_PARAMETERS,
+    LAWS,
+    MODEL_TYPES,
+    law_defaults,
+    law_names,
+    law_spec,
+    make_law,
+    parameter_table,
+    per_joint_parameters,
+)
 from delay_plant.models import make_model
 
 

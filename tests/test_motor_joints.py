@@ -9,9 +9,19 @@ from scipy.integrate import solve_ivp
 from delay_plant import models
 from delay_plant.errors import ModelError
 from delay_plant.motor_joints import (
-    LOAD_TORQUES, PUMA_GAINS, PUMA_JOINTS, LoadTorque, MotorJointParams, MotorJointsPlant,
-    disturbance_bound, error_dynamics_coefficients, error_dynamics_matrices, feedforward_voltage,
-    load_torque, make_motor_joints)
+    LOAD_TORQUES,
+    PUMA_GAINS,
+    PUMA_JOINTS,
+    LoadTorque,
+    MotorJointParams,
+    MotorJointsPlant,
+    disturbance_bound,
+    error_dynamics_coefficients,
+    error_dynamics_matrices,
+    feedforward_voltage,
+    load_torque,
+    make_motor_joints,
+)
 
 
 def test_table1_values() -> None:

@@ -9,7 +9,7 @@ import pytest
 
 from delay_controller.errors import LawError
 from delay_controller.laws.base import Measurement
-from delay_controller.laws.lmi_nonminimal import NonminimalLmiLaw, generalized_position
+from delay_controller.laws.lmi_nonminimal import generalized_position
 from delay_controller.references import bahrami_reference
 from delay_controller.registry import make_nonminimal_law, make_predictor_law
 from delay_plant import arm2dof

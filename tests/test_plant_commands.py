@@ -165,6 +165,7 @@ def test_ros2_control_style_effort_array_is_length_checked_and_applied(ros_conte
 
 def test_realtime_watchdog_applies_gravity_compensation_once_commands_stop(ros_context) -> None:
     import rclpy
+
     from delay_plant import arm2dof
     plant = PlantNode(context=ros_context, parameter_overrides=[
         Parameter('mode', value='realtime'), Parameter('rate_hz', value=200.0),

@@ -9,8 +9,13 @@ import pytest
 
 from delay_plant.errors import CommandError, LockstepError, ModelError, PlantError
 from delay_plant.protocol import PlantProtocol, check_mode
-from delay_plant.timebase import NS_PER_S, ns_from_seconds, period_ns_from_rate, \
-    rate_from_period_ns, seconds_from_ns
+from delay_plant.timebase import (
+    NS_PER_S,
+    ns_from_seconds,
+    period_ns_from_rate,
+    rate_from_period_ns,
+    seconds_from_ns,
+)
 
 MS = 1_000_000
 

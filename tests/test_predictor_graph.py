@@ -6,12 +6,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from delay_tools.loop.scenario import Scenario
-from delay_tools.bags.signals import load_signals
-from delay_tools.loop.simulator import simulate
-
 from graph_harness import run_graph
+
+from delay_tools.bags.signals import load_signals
+from delay_tools.loop.scenario import Scenario
+from delay_tools.loop.simulator import simulate
 
 pytestmark = [pytest.mark.graph, pytest.mark.timeout(300)]
 

@@ -5,8 +5,13 @@ from __future__ import annotations
 import pytest
 
 from delay_plant.errors import CommandError, JointStateError
-from delay_plant.ros_common import check_unique_names, diagnostic_array, ns_from_stamp, \
-    reorder_to_joints, stamp_from_ns
+from delay_plant.ros_common import (
+    check_unique_names,
+    diagnostic_array,
+    ns_from_stamp,
+    reorder_to_joints,
+    stamp_from_ns,
+)
 
 JOINTS = ['joint1', 'joint2']
 

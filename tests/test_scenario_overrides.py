@@ -12,8 +12,12 @@ from delay_tools.cli.options import add_channel_arguments, channel_options, give
 from delay_tools.errors import ScenarioError
 from delay_tools.launch.domains import ensure_domain_id
 from delay_tools.launch.parameters import relay_parameters
-from delay_tools.loop.channel import CHANNEL_PARAMETERS, ChannelModel, channel_model_from_ros, \
-    channel_ros_parameters
+from delay_tools.loop.channel import (
+    CHANNEL_PARAMETERS,
+    ChannelModel,
+    channel_model_from_ros,
+    channel_ros_parameters,
+)
 from delay_tools.loop.scenario import Scenario, override_scenario
 
 

@@ -13,7 +13,7 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
     ],
-    
+
     install_requires=['setuptools', 'numpy'],
     zip_safe=True,
     maintainer='delay-loop team',

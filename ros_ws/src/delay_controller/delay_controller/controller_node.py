@@ -25,8 +25,16 @@ from sensor_msgs.msg import JointState
 
 from delay_plant.model_parameters import declare_model_parameters, model_overrides
 from delay_plant.models import make_model
-from delay_plant.ros_common import check_unique_names, diagnostic_array, loop_qos, \
-    ns_from_stamp, reorder_to_joints, run_node, stamp_from_ns, steady_clock
+from delay_plant.ros_common import (
+    check_unique_names,
+    diagnostic_array,
+    loop_qos,
+    ns_from_stamp,
+    reorder_to_joints,
+    run_node,
+    stamp_from_ns,
+    steady_clock,
+)
 
 from .errors import ControllerError, GainsError, LawError
 from .laws.base import Command, Measurement

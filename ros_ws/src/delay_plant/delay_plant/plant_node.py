@@ -39,8 +39,16 @@ from .model_parameters import declare_model_parameters, model_overrides
 from .models import make_model
 from .plant import PlantStepper
 from .protocol import PlantProtocol, check_mode
-from .ros_common import check_unique_names, diagnostic_array, loop_qos, ns_from_stamp, \
-    reorder_to_joints, run_node, stamp_from_ns, steady_clock
+from .ros_common import (
+    check_unique_names,
+    diagnostic_array,
+    loop_qos,
+    ns_from_stamp,
+    reorder_to_joints,
+    run_node,
+    stamp_from_ns,
+    steady_clock,
+)
 from .sensor import NoiseModel, NoiseSource
 from .timebase import ns_from_seconds, rate_from_period_ns, seconds_from_ns
 

@@ -1,4 +1,7 @@
-"""Kept so ``python -m delay_tools.analyze_cli analyze|compare …`` still works: it is ``python -m delay_tools analyze|compare …``."""
+"""Kept so ``python -m delay_tools.analyze_cli analyze|compare …`` still works.
+
+It is ``python -m delay_tools analyze|compare …``.
+"""
 
 import sys
 

@@ -1,4 +1,7 @@
-"""Kept so ``python -m delay_tools.bahrami_cli lmi|margin|design …`` still works: it is ``python -m delay_tools lmi|margin|design …``."""
+"""Kept so ``python -m delay_tools.bahrami_cli lmi|margin|design …`` still works.
+
+It is ``python -m delay_tools lmi|margin|design …``.
+"""
 
 import sys
 

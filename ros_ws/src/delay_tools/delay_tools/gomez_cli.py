@@ -1,4 +1,7 @@
-"""Kept so ``python -m delay_tools.gomez_cli gomez …`` still works: it is ``python -m delay_tools gomez …``."""
+"""Kept so ``python -m delay_tools.gomez_cli gomez …`` still works.
+
+It is ``python -m delay_tools gomez …``.
+"""
 
 import sys
 

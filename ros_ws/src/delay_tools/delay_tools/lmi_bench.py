@@ -1,4 +1,7 @@
-"""Kept so ``python -m delay_tools.lmi_bench`` still works: the module is now :mod:`delay_tools.bench.lmi`."""
+"""Kept so ``python -m delay_tools.lmi_bench`` still works.
+
+The module is now :mod:`delay_tools.bench.lmi`.
+"""
 
 import sys
 

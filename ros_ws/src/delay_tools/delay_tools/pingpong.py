@@ -1,4 +1,7 @@
-"""Kept so ``python -m delay_tools.pingpong`` still works: the module is now :mod:`delay_tools.bench.pingpong`."""
+"""Kept so ``python -m delay_tools.pingpong`` still works.
+
+The module is now :mod:`delay_tools.bench.pingpong`.
+"""
 
 import sys
 

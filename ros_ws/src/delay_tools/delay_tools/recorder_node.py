@@ -29,11 +29,10 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
 from delay_plant.ros_common import diagnostic_array, loop_qos, run_node, steady_clock
-
-from delay_tools.bags.writer import BagWriter, qos_yaml
 from delay_tools.bags.cdr import has_header_first, header_stamp_ns, import_message_type
-from delay_tools.errors import BagError, DelayToolsError
 from delay_tools.bags.manifest import base_manifest
+from delay_tools.bags.writer import BagWriter, qos_yaml
+from delay_tools.errors import BagError, DelayToolsError
 
 #: topic -> type of every topic of the loop, in the order they are subscribed (plant's last).
 LOOP_TOPICS: dict[str, str] = {

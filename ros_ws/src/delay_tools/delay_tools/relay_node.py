@@ -19,14 +19,11 @@ from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
-from delay_plant.ros_common import diagnostic_array, loop_qos, ns_from_stamp, run_node, \
-    steady_clock
-
+from delay_plant.ros_common import diagnostic_array, loop_qos, ns_from_stamp, run_node, steady_clock
 from delay_tools.bags.cdr import has_header_first, header_stamp_ns, import_message_type
-from delay_tools.loop.channel import CHANNEL_PARAMETERS, Channel, ChannelParameter, \
-    channel_model_from_ros
-from delay_tools.loop.delay_line import DelayLine
 from delay_tools.errors import RelayError
+from delay_tools.loop.channel import CHANNEL_PARAMETERS, Channel, ChannelParameter, channel_model_from_ros
+from delay_tools.loop.delay_line import DelayLine
 
 
 def channel_descriptor(parameter: ChannelParameter) -> ParameterDescriptor:

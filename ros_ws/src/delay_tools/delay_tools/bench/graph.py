@@ -47,7 +47,6 @@ def inprocess_graph(steps: int, *, record: bool = False) -> float:
 
     from delay_controller.controller_node import ControllerNode
     from delay_plant.plant_node import PlantNode
-
     from delay_tools.launch.parameters import node_parameters
     from delay_tools.recorder_node import RecorderNode
     from delay_tools.relay_node import RelayNode

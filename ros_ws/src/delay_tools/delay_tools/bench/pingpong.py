@@ -21,8 +21,7 @@ from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from delay_plant.ros_common import loop_qos, set_ros_environment_defaults, stamp_from_ns, \
-    steady_clock
+from delay_plant.ros_common import loop_qos, set_ros_environment_defaults, stamp_from_ns, steady_clock
 
 NAMES = ['joint1', 'joint2']
 

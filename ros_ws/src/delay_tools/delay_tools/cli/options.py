@@ -6,7 +6,6 @@ import argparse
 from typing import Any
 
 from delay_controller.registry import law_names
-
 from delay_tools.loop.channel import CHANNEL_PARAMETERS, ChannelParameter
 
 #: ``--controller`` choices.

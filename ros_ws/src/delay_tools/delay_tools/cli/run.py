@@ -9,11 +9,16 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
-from delay_tools.cli.options import CONTROLLER_CHOICES, MODEL_CHOICES, add_channel_arguments, \
-    channel_options, given, per_joint
+from delay_tools.cli.options import (
+    CONTROLLER_CHOICES,
+    MODEL_CHOICES,
+    add_channel_arguments,
+    channel_options,
+    given,
+    per_joint,
+)
 from delay_tools.errors import DelayToolsError
-from delay_tools.launch.launcher import check_scenario, child_environment, default_bag_path, \
-    launch
+from delay_tools.launch.launcher import check_scenario, child_environment, default_bag_path, launch
 from delay_tools.loop.scenario import Scenario, default_scenario, override_scenario
 
 

@@ -6,8 +6,7 @@ import argparse
 import json
 import sys
 
-from delay_tools.cli.options import CONTROLLER_CHOICES, MODEL_CHOICES, add_channel_arguments, \
-    channel_options
+from delay_tools.cli.options import CONTROLLER_CHOICES, MODEL_CHOICES, add_channel_arguments, channel_options
 from delay_tools.errors import DelayToolsError
 from delay_tools.loop.scenario import Scenario, default_scenario, override_scenario
 

@@ -11,7 +11,6 @@ import numpy as np
 import yaml
 
 from delay_controller.registry import LAWS, per_joint_parameters
-
 from delay_tools.errors import ScenarioError
 from delay_tools.loop.channel import channel_ros_parameters
 from delay_tools.loop.scenario import Scenario

@@ -4,11 +4,15 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
-from typing import Any, Mapping
+from typing import TYPE_CHECKING, Any, Mapping
 
 import yaml
 
 from delay_tools.errors import ScenarioError
+
+if TYPE_CHECKING:
+    from delay_plant.sensor import NoiseModel
+    from delay_tools.loop.channel import ChannelModel
 
 
 @dataclass(frozen=True)
@@ -68,10 +72,10 @@ class Scenario:
         if not self.rate_hz > 0:
             raise ScenarioError(f'rate_hz must be > 0, got {self.rate_hz!r}')
 
-    def channel_model(self) -> 'ChannelModel':
+    def channel_model(self) -> ChannelModel:
         """The relay's channel model (``delay`` is the scenario's)."""
-        from delay_tools.loop.channel import ChannelModel
         from delay_tools.errors import RelayError
+        from delay_tools.loop.channel import ChannelModel
         params = dict(self.channel)
         if 'delay' in params:
             raise ScenarioError("channel: set the delay with the scenario's 'delay' field")
@@ -82,7 +86,7 @@ class Scenario:
         except RelayError as exc:
             raise ScenarioError(f'channel: {exc}') from None
 
-    def noise_model(self) -> 'NoiseModel':
+    def noise_model(self) -> NoiseModel:
         """The plant's sensor noise model."""
         from delay_plant.errors import ModelError
         from delay_plant.sensor import NoiseModel

@@ -18,7 +18,6 @@ from delay_controller.registry import make_law, params_with_gains
 from delay_plant.models import make_model
 from delay_plant.plant import PlantStepper
 from delay_plant.sensor import NoiseSource
-
 from delay_tools.loop.channel import Channel
 from delay_tools.loop.delay_line import DelayLine
 from delay_tools.loop.scenario import Scenario
@@ -31,8 +30,9 @@ class SimulationResult:
     """Arrays over ticks k = 0..N (shape (N+1,) or (N+1, n)); times in ns, SI values.
 
     ``position``/``velocity``: the state sampled at t_k (/joint_states: with sensor noise in the
-    position); ``true_position``: the exact position (/joint_states/true when there is noise); ``applied_effort``: the
-    effort applied over [t_{k-1}, t_k) (zero at k = 0; what /joint_states carries in ``effort``);
+    position); ``true_position``: the exact position (/joint_states/true when there is noise);
+    ``applied_effort``: the effort applied over [t_{k-1}, t_k) (zero at k = 0; what /joint_states
+    carries in ``effort``);
     ``delayed_stamp_ns``/``delayed_position``/``delayed_velocity``: what the relay released at t_k
     (/joint_states/delayed); ``command``: the law's effort for t_k (/joint_command), unsaturated;
     ``reference_*``: the reference the law used at t_k (/reference). With a command delay the
