@@ -116,9 +116,9 @@ def inverse_dynamics(
     params: Arm2DofParams, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike
 ) -> FloatArray:
     """Torque tau = M(q) qdd + C(q, qd) qd + g(q), shape (2,), N m (scalar fast path)."""
-    q1, q2 = float(q[0]), float(q[1])  # type: ignore[index]
-    w1, w2 = float(qd[0]), float(qd[1])  # type: ignore[index]
-    a1, a2 = float(qdd[0]), float(qdd[1])  # type: ignore[index]
+    q1, q2 = float(q[0]), float(q[1])  # type: ignore[index, arg-type]
+    w1, w2 = float(qd[0]), float(qd[1])  # type: ignore[index, arg-type]
+    a1, a2 = float(qdd[0]), float(qdd[1])  # type: ignore[index, arg-type]
     m11, m12, m22 = _mass_terms(params, math.cos(q2))
     c1, c2 = _coriolis_terms(params, math.sin(q2), w1, w2)
     g1, g2 = _gravity_terms(params, q1, q2)
@@ -131,7 +131,7 @@ def forward_dynamics(
     """Joint acceleration qdd = M^-1 (tau - C qd - g), shape (2,), rad/s^2 (linear solve)."""
     qd_arr = _q(qd)
     rhs = _q(tau) - coriolis_matrix(params, q, qd_arr) @ qd_arr - gravity_torque(params, q)
-    return np.linalg.solve(mass_matrix(params, q), rhs)
+    return np.asarray(np.linalg.solve(mass_matrix(params, q), rhs), dtype=np.float64)
 
 
 def state_derivative(params: Arm2DofParams, x: FloatArray, tau: FloatArray) -> FloatArray:

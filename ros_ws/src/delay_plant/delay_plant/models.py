@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, Mapping, Protocol
+from typing import Any, Callable, Mapping, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -18,8 +18,15 @@ FloatArray = NDArray[np.float64]
 class PlantModel(Protocol):
     """What the plant node and the offline simulator need from a model."""
 
-    name: str
-    joint_names: tuple[str, ...]
+    @property
+    def name(self) -> str:
+        """The model's name (``arm2dof``, ``motor_joints``)."""
+        ...  # pragma: no cover
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """Joint names in state order."""
+        ...  # pragma: no cover
 
     def derivative(self, t: float, x: FloatArray, u: FloatArray) -> FloatArray:
         """dx/dt at time t (s) for state x = [q, qd] (shape (2n,)) and input u (shape (n,))."""
@@ -46,7 +53,7 @@ class Arm2DofPlant:
         return arm2dof.state_derivative(self.params, x, u)
 
 
-def _make_arm2dof(overrides: Mapping[str, float]) -> PlantModel:
+def _make_arm2dof(overrides: Mapping[str, Any]) -> PlantModel:
     fields = {k: float(v) for k, v in overrides.items() if k != 'g0'}
     unknown = set(fields) - set(arm2dof.Arm2DofParams.__dataclass_fields__)
     if unknown:

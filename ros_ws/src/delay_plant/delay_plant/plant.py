@@ -68,7 +68,7 @@ class PlantStepper:
     def saturate(self, effort: ArrayLike) -> FloatArray:
         """Clip a commanded effort to the limits; rejects wrong shapes and non-finite values."""
         try:
-            values = [float(v) for v in effort]  # type: ignore[union-attr]
+            values = [float(v) for v in effort]  # type: ignore[union-attr, arg-type]
         except TypeError:
             raise CommandError(f'effort must be a sequence of {self.n_joints} numbers, '
                                f'got {effort!r}') from None

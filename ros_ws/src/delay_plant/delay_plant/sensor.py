@@ -106,7 +106,8 @@ class NoiseSource:
         if window is None:
             return np.zeros(self.n)
         if m.kind == 'white':
-            return m.amplitude * draws  # type: ignore[operator]
+            assert draws is not None
+            return np.asarray(m.amplitude * draws, dtype=np.float64)
         start, end = window
         tau = t - start
         span = end - start if math.isfinite(end) else 1.0

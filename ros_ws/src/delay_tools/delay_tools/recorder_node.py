@@ -17,7 +17,7 @@ import signal
 import sys
 import threading
 import time
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
@@ -162,7 +162,8 @@ class RecorderNode(Node):
             source = header_stamp_ns(data) if stamped else received
             self._store(topic, data, received, source)
 
-        callback = on_message_info if self.get_parameter('message_info').value else on_message
+        callback: Callable[..., None] = (on_message_info if self.get_parameter('message_info').value
+                                         else on_message)
         self.subs[topic] = self.create_subscription(msg_class, topic, callback, self.qos,
                                                     raw=True)
 

@@ -54,7 +54,10 @@ class Command:
 class ControlLaw(Protocol):
     """The interface the controller node and the offline simulator call."""
 
-    name: str
+    @property
+    def name(self) -> str:
+        """The law's registry name."""
+        ...  # pragma: no cover
 
     def step(self, now_ns: int, measurement: Measurement) -> Command:
         ...  # pragma: no cover

@@ -96,6 +96,7 @@ class PDLaw:
             self._derivative = (error - self._previous[1]) / dt
             self._previous = (s, error)
         else:  # first sample, or the same sample again: keep the last derivative
+            assert self._derivative is not None  # set with the first sample
             voltage = u_pr - self.kp * error - self.kd * self._derivative
         return Command(effort=np.asarray(voltage, dtype=np.float64), reference=ref_now)
 

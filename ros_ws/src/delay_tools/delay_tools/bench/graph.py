@@ -85,14 +85,14 @@ def inprocess_floor(steps: int) -> float:
 
     from delay_tools.bench.pingpong import Forwarder, Responder, Source
     context = _fresh_context()
-    nodes = [Source(steps, context=context), Forwarder(context=context),
-             Responder(context=context)]
+    source = Source(steps, context=context)
+    nodes = [source, Forwarder(context=context), Responder(context=context)]
     executor = EventsExecutor(context=context)
     for node in nodes:
         executor.add_node(node)
     try:
-        _spin(executor, nodes[0].finished, 300.0)
-        rate = nodes[0].steps_per_second
+        _spin(executor, source.finished, 300.0)
+        rate = source.steps_per_second
     finally:
         executor.shutdown()
         for node in nodes:

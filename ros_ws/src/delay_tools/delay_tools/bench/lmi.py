@@ -14,14 +14,14 @@ import json
 import statistics
 import sys
 import time
-from typing import Sequence
+from typing import Any, Sequence
 
 from delay_tools.lmi.bahrami import max_delay, synthesize
 from delay_tools.lmi.jensen import JensenLmi, bahrami_vertices
 from delay_tools.lmi.jensen import max_delay as jensen_max_delay
 
 #: The repaired parameter set whose d_max is pinned in the tests.
-REPAIRED = {'beta1': 1.7, 'beta2': 0.01, 'delta1': 1.0, 'delta2': 1.0, 'h': 10.0}
+REPAIRED: dict[str, Any] = {'beta1': 1.7, 'beta2': 0.01, 'delta1': 1.0, 'delta2': 1.0, 'h': 10.0}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
