@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -53,7 +54,12 @@ def test_colcon_build_and_run_a_node_from_the_install_space(tmp_path: Path) -> N
                            f'--base-paths src && {colcon} test-result --all'], cwd=tmp_path,
                           env=env, capture_output=True, text=True, timeout=240, check=False)
     assert test.returncode == 0, test.stdout[-3000:] + test.stderr[-3000:]
-    assert 'Summary: 9 tests, 0 errors, 0 failures, 0 skipped' in test.stdout
+    # Each package's test/ holds its own behaviour tests (no longer three copies of one file).
+    for pkg in PACKAGES:
+        per_package = re.search(rf'{pkg}/pytest\.xml: (\d+) tests, 0 errors, 0 failures', test.stdout)
+        assert per_package and int(per_package.group(1)) >= 5, (pkg, test.stdout[-3000:])
+    summary = re.search(r'Summary: (\d+) tests, 0 errors, 0 failures, 0 skipped', test.stdout)
+    assert summary and int(summary.group(1)) >= 100, test.stdout[-3000:]
 
 
 def test_dockerfile_is_hadolint_clean() -> None:

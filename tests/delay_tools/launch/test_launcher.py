@@ -164,7 +164,7 @@ def test_bag_reads_with_the_javascript_mcap_libraries_foxglove_uses(launched) ->
     from rosbags.typesys import Stores, get_typestore
 
     node = shutil.which('node')
-    js_dir = Path(__file__).parent / 'js'
+    js_dir = Path(__file__).resolve().parents[2] / 'js'  # tests/js
     assert node, 'node is required for the viewer-compatibility test'
     assert (js_dir / 'node_modules' / '@mcap' / 'core').is_dir(), 'run scripts/test.sh (npm ci)'
     bag = launched[0]
