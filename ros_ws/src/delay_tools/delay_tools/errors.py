@@ -25,3 +25,25 @@ from delay_controller.errors import GainsFileError  # noqa: E402,F401  (re-expor
 
 class LmiError(DelayToolsError):
     """An LMI problem cannot be built or solved (bad dimensions, solver failure)."""
+
+
+class LmiArgumentError(LmiError, ValueError):
+    """An LMI argument has a bad value or shape (the message names the parameter)."""
+
+
+class JensenLmiError(DelayToolsError, ValueError):
+    """Bad arguments to the Jensen LMI tools (the message names the parameter)."""
+
+
+class DdeError(DelayToolsError, ValueError):
+    """A DDE argument has a bad value or shape (the message names the parameter)."""
+
+
+class ArgumentProblem(DelayToolsError, ValueError):
+    """A command-line value is out of range (the message names the option; exit code 2)."""
+
+
+#: The errors a command line reports as the user's bad argument (exit 2); anything else that
+#: escapes a computation is a failure or a bug and is not disguised as one.
+ARGUMENT_ERRORS: tuple[type[Exception], ...] = (
+    ArgumentProblem, LmiArgumentError, JensenLmiError, DdeError, ScenarioError)

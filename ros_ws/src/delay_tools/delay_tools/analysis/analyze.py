@@ -52,6 +52,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from delay_tools.errors import BagError
+from delay_tools.jsonable import jsonable
 from delay_tools.bags.signals import RunSignals, load_signals
 
 if TYPE_CHECKING:
@@ -780,20 +781,11 @@ def analyze_bag(path: str | Path, *, windows: Sequence[Window] = (),
 
 
 def json_ready(value: Any) -> Any:
-    """``value`` with numpy scalars/arrays made plain and NaN/inf replaced by ``None``."""
-    if isinstance(value, dict):
-        return {str(k): json_ready(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [json_ready(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return json_ready(value.tolist())
-    if isinstance(value, (np.bool_, bool)):
-        return bool(value)
-    if isinstance(value, (np.integer, int)):
-        return int(value)
-    if isinstance(value, (np.floating, float)):
-        return float(value) if math.isfinite(float(value)) else None
-    return value
+    """``value`` with numpy scalars/arrays made plain and NaN/inf replaced by ``None``.
+
+    The package's one JSON-cleaning function is :func:`delay_tools.jsonable.jsonable`.
+    """
+    return jsonable(value)
 
 
 # ---------------------------------------------------------------------------------- CSV export

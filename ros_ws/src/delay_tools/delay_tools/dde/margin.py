@@ -36,6 +36,8 @@ import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import brentq
 
+from delay_tools.errors import DdeError
+
 FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
 
@@ -46,18 +48,18 @@ def _pair(A: ArrayLike, A1: ArrayLike) -> tuple[FloatArray, FloatArray]:
     A0 = np.asarray(A, dtype=np.float64)
     A1m = np.asarray(A1, dtype=np.float64)
     if A0.ndim != 2 or A0.shape[0] != A0.shape[1] or A0.shape[0] == 0:
-        raise ValueError(f'A must be a non-empty square matrix, got shape {A0.shape}')
+        raise DdeError(f'A must be a non-empty square matrix, got shape {A0.shape}')
     if A1m.shape != A0.shape:
-        raise ValueError(f'BK must have the shape of A {A0.shape}, got {A1m.shape}')
+        raise DdeError(f'BK must have the shape of A {A0.shape}, got {A1m.shape}')
     if not (np.all(np.isfinite(A0)) and np.all(np.isfinite(A1m))):
-        raise ValueError('A and BK must be finite')
+        raise DdeError('A and BK must be finite')
     return A0, A1m
 
 
 def _check_d(d: float) -> float:
     d = float(d)
     if not (math.isfinite(d) and d >= 0.0):
-        raise ValueError(f'delay d must be a finite number >= 0 s, got {d}')
+        raise DdeError(f'delay d must be a finite number >= 0 s, got {d}')
     return d
 
 
@@ -126,7 +128,7 @@ def characteristic_roots(A: ArrayLike, BK: ArrayLike, d: float, *, n: int = 32,
     if d == 0.0:
         return np.array(sorted(np.linalg.eigvals(A0 + A1), key=lambda z: -z.real))
     if n < 2:
-        raise ValueError(f'n must be >= 2, got {n}')
+        raise DdeError(f'n must be >= 2, got {n}')
     _, Dn = _cheb(n)
     # theta_j = d (x_j - 1) / 2 in [-d, 0]; d/dtheta = (2/d) d/dx.
     G = np.kron((2.0 / d) * Dn, np.eye(k))
@@ -263,7 +265,7 @@ def exact_delay_margin(A: ArrayLike, BK: ArrayLike, *, method: Method = 'kroneck
     """
     A0, A1 = _pair(A, BK)
     if method not in ('kronecker', 'spectral'):
-        raise ValueError(f"method must be 'kronecker' or 'spectral', got {method!r}")
+        raise DdeError(f"method must be 'kronecker' or 'spectral', got {method!r}")
     if not _hurwitz(A0, A1):
         return 0.0
     blocks = decoupled_blocks(A0, A1)
@@ -291,14 +293,14 @@ def exact_delay_margin(A: ArrayLike, BK: ArrayLike, *, method: Method = 'kroneck
                 return float(brentq(f, prev, float(dd), xtol=1e-14, rtol=1e-13))
             prev = float(dd)
         return math.inf
-    raise ValueError(f"method must be 'kronecker' or 'spectral', got {method!r}")
+    raise DdeError(f"method must be 'kronecker' or 'spectral', got {method!r}")
 
 
 def computed_torque_margin(kp: float, kd: float) -> float:
     """Closed-form delay margin (s) of e'' = -kd e'(t-d) - kp e(t-d) (kp, kd > 0)."""
     kp, kd = float(kp), float(kd)
     if not (kp > 0 and kd > 0 and math.isfinite(kp) and math.isfinite(kd)):
-        raise ValueError(f'kp and kd must be finite and > 0, got {kp}, {kd}')
+        raise DdeError(f'kp and kd must be finite and > 0, got {kp}, {kd}')
     w = math.sqrt((kd * kd + math.sqrt(kd ** 4 + 4.0 * kp * kp)) / 2.0)
     return math.atan2(kd * w, kp) / w
 
@@ -312,7 +314,7 @@ def computed_torque_matrices(kp: ArrayLike, kd: ArrayLike) -> tuple[FloatArray, 
     kp_arr = np.atleast_1d(np.asarray(kp, dtype=np.float64))
     kd_arr = np.atleast_1d(np.asarray(kd, dtype=np.float64))
     if kp_arr.ndim != 1 or kp_arr.shape != kd_arr.shape:
-        raise ValueError(f'kp and kd must be vectors of one length, got {kp_arr.shape}, {kd_arr.shape}')
+        raise DdeError(f'kp and kd must be vectors of one length, got {kp_arr.shape}, {kd_arr.shape}')
     nj = kp_arr.size
     A = np.zeros((2 * nj, 2 * nj))
     A[:nj, nj:] = np.eye(nj)

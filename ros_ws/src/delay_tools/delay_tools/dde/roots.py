@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import brentq
 
-from delay_tools.errors import DelayToolsError
+from delay_tools.errors import DdeError
 
 FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
@@ -39,10 +39,6 @@ _Terms = list[tuple[FloatArray, float]]
 
 N_MIN = 24
 N_MAX = 400
-
-
-class DdeError(DelayToolsError, ValueError):
-    """A DDE argument has a bad value or shape (the message names it). Candidate for errors.py."""
 
 
 def _system(A0: ArrayLike, delays: Sequence[DelayTerm]) -> tuple[FloatArray, _Terms]:

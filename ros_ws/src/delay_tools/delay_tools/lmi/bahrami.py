@@ -97,7 +97,7 @@ import cvxpy as cp
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from delay_tools.errors import LmiError
+from delay_tools.errors import LmiArgumentError, LmiError
 
 FloatArray = NDArray[np.float64]
 
@@ -138,16 +138,16 @@ class Design:
         for name in ('beta1', 'beta2', 'delta1', 'delta2', 'h', 'eps'):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value)):
-                raise ValueError(f'{name} must be a finite number, got {value!r}')
+                raise LmiArgumentError(f'{name} must be a finite number, got {value!r}')
         if self.beta1 <= 1.0:
-            raise ValueError(f'beta1 must be > 1 (Theorem 1), got {self.beta1}')
+            raise LmiArgumentError(f'beta1 must be > 1 (Theorem 1), got {self.beta1}')
         if self.beta2 < 0.0:
-            raise ValueError(f'beta2 must be >= 0, got {self.beta2}')
+            raise LmiArgumentError(f'beta2 must be >= 0, got {self.beta2}')
         for name in ('delta1', 'delta2', 'h'):
             if getattr(self, name) <= 0.0:
-                raise ValueError(f'{name} must be > 0, got {getattr(self, name)}')
+                raise LmiArgumentError(f'{name} must be > 0, got {getattr(self, name)}')
         if self.eps < 0.0:
-            raise ValueError(f'eps must be >= 0, got {self.eps}')
+            raise LmiArgumentError(f'eps must be >= 0, got {self.eps}')
 
     def as_dict(self) -> dict[str, float]:
         """The parameters as a plain dict (for gains files)."""
@@ -163,7 +163,7 @@ def _design(beta1: float, beta2: float, delta1: float, delta2: float, h: float,
 def _check_delay(d: float) -> float:
     d = float(d)
     if not (math.isfinite(d) and d > 0.0):
-        raise ValueError(f'delay d must be a finite number > 0 s (the LMIs contain 1/d), got {d}')
+        raise LmiArgumentError(f'delay d must be a finite number > 0 s (the LMIs contain 1/d), got {d}')
     return d
 
 
@@ -208,7 +208,7 @@ def system_matrices(D: ModelSpec, h: float = PAPER_H) -> tuple[FloatArray, Float
     """A (k x k), B (k x m), M = B D^-1 (k x m), N = D / h (m x m) of the error system (17)-(19)."""
     Dm = inertia_matrix(D)
     if not (math.isfinite(h) and h > 0):
-        raise ValueError(f'h must be a finite number > 0, got {h}')
+        raise LmiArgumentError(f'h must be a finite number > 0, got {h}')
     m = Dm.shape[0]
     A = np.zeros((2 * m, 2 * m))
     A[:m, m:] = np.eye(m)
@@ -299,7 +299,7 @@ def _lmi_matrices(v: Mapping[str, Any], Dm: FloatArray, c: _Coeffs, *, backend: 
 def make_variables(m: int) -> dict[str, Any]:
     """cvxpy decision variables of Theorem 1 for m generalised coordinates (k = 2m)."""
     if m < 1:
-        raise ValueError(f'm must be >= 1, got {m}')
+        raise LmiArgumentError(f'm must be >= 1, got {m}')
     k = 2 * m
     v: dict[str, Any] = {n: cp.Variable((k, k), symmetric=True, name=n) for n in SYM_NAMES}
     v.update({n: cp.Variable((k, k), name=n) for n in FREE_SQUARE_NAMES})
@@ -358,10 +358,10 @@ def _numpy_values(values: Mapping[str, Any], m: int) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for name, shape in shapes.items():
         if name not in values:
-            raise ValueError(f'missing variable {name}')
+            raise LmiArgumentError(f'missing variable {name}')
         arr = np.asarray(values[name], dtype=np.float64)
         if arr.shape != shape:
-            raise ValueError(f'variable {name} must have shape {shape}, got {arr.shape}')
+            raise LmiArgumentError(f'variable {name} must have shape {shape}, got {arr.shape}')
         out[name] = arr
     out['gamma'] = float(np.asarray(values['gamma'], dtype=np.float64).reshape(()))
     return out
@@ -423,7 +423,7 @@ def psi_matrix(values: Mapping[str, Any], D: ModelSpec, d: float, *, beta1: floa
     else:
         Fm = np.asarray(F, dtype=np.float64)
         if Fm.shape != (m, m):
-            raise ValueError(f'F must have shape {(m, m)}, got {Fm.shape}')
+            raise LmiArgumentError(f'F must have shape {(m, m)}, got {Fm.shape}')
         Bc = B + M @ Fm @ N
     L13 = P @ (Bc @ K - H) + d * PE['E13']
     L23 = P @ (Bc @ K - H) + PE['E23']
@@ -641,9 +641,9 @@ class LmiProblem:
                  solver: str = 'CLARABEL', solver_options: Mapping[str, Any] | None = None,
                  margin: bool = False, bound: float = 100.0) -> None:
         if structure not in ('reduced', 'full'):
-            raise ValueError(f"structure must be 'reduced' or 'full', got {structure!r}")
+            raise LmiArgumentError(f"structure must be 'reduced' or 'full', got {structure!r}")
         if not (math.isfinite(bound) and bound > 0):
-            raise ValueError(f'bound must be a finite number > 0, got {bound}')
+            raise LmiArgumentError(f'bound must be a finite number > 0, got {bound}')
         self.D = inertia_matrix(D)
         self.m = self.D.shape[0]
         self.structure = structure
@@ -907,7 +907,7 @@ def max_delay(D: ModelSpec = 'planar', *, beta1: float = PAPER_BETA1, beta2: flo
     """
     t0 = time.perf_counter()
     if tol <= 0 or rtol <= 0:
-        raise ValueError(f'tol and rtol must be > 0, got {tol}, {rtol}')
+        raise LmiArgumentError(f'tol and rtol must be > 0, got {tol}, {rtol}')
     _design(beta1, beta2, delta1, delta2, h, eps)  # validates
     kw = dict(beta1=beta1, beta2=beta2, delta1=delta1, delta2=delta2, h=h, eps=eps)
     statuses: list[tuple[float, str, bool]] = []
@@ -945,7 +945,7 @@ def max_delay(D: ModelSpec = 'planar', *, beta1: float = PAPER_BETA1, beta2: flo
     else:
         hi = min(float(d_hi), d_bound)
         if hi <= lo:
-            raise ValueError(f'd_hi must be > d_lo, got {d_hi} <= {d_lo}')
+            raise LmiArgumentError(f'd_hi must be > d_lo, got {d_hi} <= {d_lo}')
         if hi < d_bound:
             res = feasible(hi)
             if res.feasible:

@@ -41,19 +41,12 @@ import cvxpy as cp
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from delay_tools.errors import LmiError
+from delay_tools.errors import LmiArgumentError, LmiError
 
 FloatArray = NDArray[np.float64]
 
 DEFAULT_SOLVER = 'CLARABEL'
 _OK = (cp.OPTIMAL, cp.OPTIMAL_INACCURATE)
-
-
-class LmiArgumentError(LmiError, ValueError):
-    """A Theorem-4 argument has a bad value or shape (the message names it).
-
-    (Defined here because ``errors.LmiError`` is not a ``ValueError``; candidate for errors.py.)
-    """
 
 
 def _real(name: str, value: float, *, positive: bool = False, nonneg: bool = False) -> float:

@@ -53,7 +53,7 @@ import cvxpy as cp
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from delay_tools.errors import LmiError
+from delay_tools.errors import JensenLmiError, LmiError
 from delay_tools.design.linearization import input_matrix
 
 FloatArray = NDArray[np.float64]
@@ -62,10 +62,6 @@ FloatArray = NDArray[np.float64]
 DEFAULT_EPS_GRID: tuple[float, ...] = (0.3, 0.1, 1.0, 3.0, 0.03)
 #: Feasible iff the optimal margin t* exceeds this.
 DEFAULT_EPS_MARGIN = 1e-7
-
-
-class JensenLmiError(ValueError):
-    """Bad arguments to the Jensen LMI tools."""
 
 
 def _check_d(d: float) -> float:
