@@ -19,8 +19,8 @@ from delay_plant.motor_joints import PUMA_GAINS, PUMA_JOINTS, error_dynamics_coe
 from delay_tools.dde import roots as dde_roots
 from delay_tools.lmi import gomez as gomez_lmi
 from delay_controller.gains import read_gains
-from delay_tools.cli.gomez import (
-    add_parsers, crossing_analysis, decay_h_intervals, joint_problem, main)
+from delay_tools.cli.gomez import add_parsers, main
+from delay_tools.design.gomez import crossing_analysis, decay_h_intervals, joint_problem
 from delay_tools.papers.gomez import JOINT_KEYS, analytic_results, format_table
 
 

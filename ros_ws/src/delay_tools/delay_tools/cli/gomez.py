@@ -10,9 +10,9 @@ k1, k2 per joint, sigma = 0.2 1/s, h = 0.1 s):
     gomez tune    the paper's tuning method (step 1: E + sigma I Hurwitz; steps 2-3: LMI (9))
     gomez exact   rightmost characteristic roots, exact stable h range, decay >= sigma h range
 
-Every ``*_result`` function below is the ROS-free core of one sub-subcommand: it returns a
-JSON-ready dict (numbers in SI units, listed under ``units``) and is what ``reproduce_gomez``
-uses. ``--json`` prints exactly one JSON object on stdout; messages go to stderr.
+Every sub-subcommand parses its options, calls one ``*_result`` function of
+:mod:`delay_tools.design.gomez` (a JSON-ready dict, numbers in SI units, listed under ``units``;
+``reproduce gomez`` calls the same functions) and prints it. ``--json`` prints exactly one JSON object on stdout; messages go to stderr.
 
 Exit codes: 0 done (``check``: the (P, r) satisfies (9)); 1 the certificate asked for does not
 exist (``check``: (P, r) violates (9); ``solve``/``tune``/``mu``: (9) infeasible; ``max-h``:
@@ -23,67 +23,25 @@ names the parameter). ``exact`` always exits 0 after a completed analysis.
 from __future__ import annotations
 
 import argparse
-import importlib
-import json
 import math
 import sys
-import time
-from dataclasses import dataclass
-from types import ModuleType
-from typing import TYPE_CHECKING, Any, Callable, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
 
-from delay_plant.motor_joints import (
-    MODEL_NAME, PUMA_DELAY, PUMA_GAINS, PUMA_JOINTS, PUMA_SIGMA, MotorJointParams,
-    disturbance_bound, error_dynamics_coefficients)
+from delay_plant.motor_joints import MODEL_NAME, PUMA_DELAY, PUMA_GAINS, PUMA_SIGMA
 
-from delay_tools.errors import GainsFileError, LmiError
+from delay_tools.cli.output import emit
+from delay_tools.design.gomez import (
+    DEFAULT_H_SCAN, DEFAULT_N_SCAN, DEFAULT_SOLVER, DEFAULT_TAU_BOUND, EXACT_EQUATION, LAW_NAME,
+    SOLVERS, JointProblem, check_result, exact_result, gains_file_contents, joint_problem,
+    max_h_result, mu_result, solve_result, tune_result)
+from delay_tools.errors import ARGUMENT_ERRORS, ArgumentProblem, GainsFileError, LmiError
 
-if TYPE_CHECKING:
-    from delay_tools.dde import roots as dde_roots
-    from delay_tools.lmi import gomez as gomez_lmi
-
-__all__ = ['PAPER_PRINTED', 'add_parsers', 'check_result', 'crossing_analysis',
-           'decay_h_intervals', 'exact_result', 'joint_problem', 'main', 'max_h_result',
-           'mu_result', 'solve_result', 'tune_result']
+__all__ = ['UNITS', 'add_parsers', 'main']
 
 FloatArray = NDArray[np.float64]
-
-
-class _LazyModule:
-    """A sibling module imported on first attribute access.
-
-    ``gomez_lmi`` imports cvxpy (~2.5 s) and ``dde_roots`` scipy: building the project's parser
-    (``add_parsers``) must not pay for that on every command.
-    """
-
-    def __init__(self, name: str) -> None:
-        self._name = name
-        self._module: ModuleType | None = None
-
-    def __getattr__(self, attr: str) -> Any:
-        if self._module is None:
-            self._module = importlib.import_module(self._name)
-        return getattr(self._module, attr)
-
-
-if not TYPE_CHECKING:
-    gomez_lmi = _LazyModule('delay_tools.lmi.gomez')
-    dde_roots = _LazyModule('delay_tools.dde.roots')
-
-#: (P, r) printed in Sec. 3 of the paper for joint 1 and joint 2 (sigma = 0.2, h = 0.1).
-PAPER_PRINTED: dict[int, tuple[tuple[tuple[float, float], tuple[float, float]], float]] = {
-    1: (((1.550, 0.5096), (0.5096, 0.4584)), 1.0665),
-    2: (((4.3420, 0.1300), (0.1300, 0.4258)), 0.0265),
-}
-LAW_NAME = 'delay_based'
-DEFAULT_SOLVER = 'CLARABEL'    #: = gomez_lmi.DEFAULT_SOLVER (not imported here: see _LazyModule)
-DEFAULT_TAU_BOUND = 1.0        #: N m, sup |tau(t)| of the paper's tau(t) = sin(10 t)
-DEFAULT_H_SCAN = 6.0           #: s, end of the exact decay-rate scan
-DEFAULT_N_SCAN = 60            #: steps of that scan (0.1 s)
-SOLVERS = ('CLARABEL', 'SCS')
 
 #: Units of the JSON fields (P, r and the LMI eigenvalues are scale-free: (9) is homogeneous).
 UNITS: dict[str, str] = {
@@ -94,428 +52,6 @@ UNITS: dict[str, str] = {
     'cond': '1', 'roots': '1/s', 'crossing_frequencies': 'rad/s', 'crossing_delays': 's',
     'K_min': 'V/rad', 'K_crit': 'V/rad', 'sigma_limit': '1/s',
 }
-
-EXACT_EQUATION = ('x = [e, de/dt]; x\'(t) = A x(t) + B k1 C x(t - d) + B k2 C x(t - h - d), '
-                  'A = [[0, 1], [a1, a2]], B = [0, b1]^T, C = [1, 0] (the controller\'s '
-                  'position samples, current and intentionally delayed, both arrive d late; '
-                  'd = 0 is eq. (5) x\' = A0 x + A1 x(t - h), A0 = A + B k1 C, A1 = B k2 C)')
-
-
-class ArgumentProblem(ValueError):
-    """A command-line value is out of range (the message names the parameter)."""
-
-
-# ---------------------------------------------------------------------------------- core
-
-
-@dataclass(frozen=True)
-class JointProblem:
-    """One PUMA joint's error dynamics (eq. (3)) and the gains/design of Theorem 4."""
-
-    joint: int                  #: 1-based joint number (Table 1 row)
-    params: MotorJointParams
-    a1: float                   #: 1/s^2
-    a2: float                   #: 1/s
-    b1: float                   #: rad/(V s^2)
-
-    @property
-    def coeffs(self) -> dict[str, float]:
-        """Keyword arguments a1, a2, b1 for :mod:`gomez_lmi`."""
-        return {'a1': self.a1, 'a2': self.a2, 'b1': self.b1}
-
-    @property
-    def paper_gains(self) -> tuple[float, float]:
-        """The paper's (k1, k2), V/rad."""
-        return PUMA_GAINS[self.joint - 1]
-
-    @property
-    def printed(self) -> tuple[FloatArray, float]:
-        """The paper's printed (P, r)."""
-        P, r = PAPER_PRINTED[self.joint]
-        return np.array(P, dtype=np.float64), float(r)
-
-    def closed_loop(self, k1: float, k2: float) -> tuple[FloatArray, FloatArray]:
-        """(A0, A1) of eq. (5)."""
-        return gomez_lmi.closed_loop_matrices(k1, k2, **self.coeffs)
-
-
-def joint_problem(joint: int) -> JointProblem:
-    """The :class:`JointProblem` of PUMA joint ``joint`` (1 or 2, Table 1).
-
-    Raises:
-        ArgumentProblem: no such joint.
-    """
-    if joint not in (1, 2) or isinstance(joint, bool):
-        raise ArgumentProblem(f'--joint must be 1 or 2, got {joint!r}')
-    params = PUMA_JOINTS[joint - 1]
-    a1, a2, b1 = error_dynamics_coefficients(params)
-    return JointProblem(joint, params, a1, a2, b1)
-
-
-def _f(x: float | None) -> float | None:
-    """JSON-safe float (None for nan/inf)."""
-    if x is None:
-        return None
-    x = float(x)
-    return x if math.isfinite(x) else None
-
-
-def _mat(P: FloatArray | None) -> list[list[float]] | None:
-    return None if P is None else [[float(v) for v in row] for row in np.asarray(P)]
-
-
-def check_result(jp: JointProblem, *, k1: float, k2: float, sigma: float, h: float,
-                 P: FloatArray, r: float, source: str = 'paper') -> dict[str, Any]:
-    """LMI (9) at a given (P, r): its largest eigenvalue and the verdict.
-
-    Returns:
-        dict with ``lmi_max_eig`` (< 0 needed), ``P_min_eig``, ``satisfies`` (bool: (9) holds
-        with P > 0, r > 0), ``verdict`` ('satisfies' / 'violates') and ``reason``.
-    """
-    lmax = gomez_lmi.check_theorem4(P, r, k1, k2, sigma, h, **jp.coeffs)
-    pmin = float(np.linalg.eigvalsh(np.asarray(P, dtype=np.float64)).min())
-    reasons = []
-    if not lmax < 0:
-        reasons.append(f'largest eigenvalue of LMI (9) is {lmax:+.6g} >= 0')
-    if not pmin > 0:
-        reasons.append(f'P is not positive definite (smallest eigenvalue {pmin:.6g})')
-    if not r > 0:
-        reasons.append(f'r = {r:g} is not > 0')
-    ok = not reasons
-    return {'joint': jp.joint, 'k1': float(k1), 'k2': float(k2), 'sigma': float(sigma),
-            'h': float(h), 'P': _mat(P), 'r': float(r), 'source': source,
-            'lmi_max_eig': lmax, 'P_min_eig': pmin, 'satisfies': ok,
-            'verdict': 'satisfies' if ok else 'violates',
-            'reason': 'LMI (9) < 0 with P > 0, r > 0' if ok else '; '.join(reasons)}
-
-
-def solve_result(jp: JointProblem, *, k1: float, k2: float, sigma: float, h: float,
-                 eps: float = 1e-7, solver: str = DEFAULT_SOLVER) -> dict[str, Any]:
-    """Solve LMI (9) for (P, r) (trace P = 1) and recompute its certificate in numpy.
-
-    Raises:
-        LmiError: the solver failed; LmiArgumentError: bad argument.
-    """
-    t0 = time.perf_counter()
-    res = gomez_lmi.solve_theorem4(k1, k2, sigma, h, **jp.coeffs, eps=eps, solver=solver)
-    seconds = time.perf_counter() - t0
-    return {'joint': jp.joint, 'k1': float(k1), 'k2': float(k2), 'sigma': float(sigma),
-            'h': float(h), 'eps': float(eps), 'feasible': bool(res.feasible), 'P': _mat(res.P),
-            'r': _f(res.r), 'certificate': _f(res.certificate), 'margin': _f(res.margin),
-            'P_min_eig': _f(res.min_eig_P), 'status': res.status, 'solver': res.solver,
-            'seconds': seconds}
-
-
-def max_h_result(jp: JointProblem, *, k1: float, k2: float, sigma: float,
-                 eps: float = 1e-7, solver: str = DEFAULT_SOLVER,
-                 h_start: float = 0.1, h_cap: float = 100.0, tol: float = 1e-4) -> dict[str, Any]:
-    """Largest h (s) with LMI (9) feasible, with the number of solves and the time taken.
-
-    The bracketing and bisection are those of :func:`gomez_lmi.max_h` (same steps, same
-    result), counted here: halve/double from ``h_start``, then bisect to ``tol`` (s).
-    ``h_max`` is the largest h found feasible, ``h_infeasible`` the smallest found infeasible
-    (None if the cap was reached); 0.0 when (9) fails even at h = 1e-9 s.
-    """
-    h_start = float(h_start)
-    h_cap = float(h_cap)
-    count = 0
-    last: dict[float, float] = {}
-
-    def ok(h: float) -> bool:
-        nonlocal count
-        count += 1
-        res = gomez_lmi.solve_theorem4(k1, k2, sigma, h, **jp.coeffs, eps=eps, solver=solver)
-        last[h] = res.certificate
-        return bool(res.feasible)
-
-    t0 = time.perf_counter()
-    lo, hi, capped = gomez_lmi.bracket_and_bisect(ok, start=h_start, cap=h_cap, tol=tol)
-    seconds = time.perf_counter() - t0
-    return {'joint': jp.joint, 'k1': float(k1), 'k2': float(k2), 'sigma': float(sigma),
-            'eps': float(eps), 'solver': solver, 'tol': float(tol), 'h_cap': h_cap,
-            'h_max': float(h_cap if capped else lo),
-            'h_infeasible': None if capped or lo == 0.0 and hi <= 1e-9 else float(hi),
-            'capped': capped, 'feasible': lo > 0.0,
-            'certificate_at_h_max': _f(last.get(lo)) if lo > 0.0 else None,
-            'solves': count, 'seconds': seconds}
-
-
-def mu_result(jp: JointProblem, *, k1: float, k2: float, sigma: float, h: float,
-              tau_bound: float = DEFAULT_TAU_BOUND, P: FloatArray | None = None,
-              r: float | None = None, eps: float = 1e-7,
-              solver: str = DEFAULT_SOLVER) -> dict[str, Any]:
-    """Theorem 4's mu = m ||P|| / (sigma lambda_min(P)) at a given P and its minimum over (9).
-
-    m = r_m^2 tau_bound / J_m (rad/s^2) bounds ||eta(t)|| (``disturbance_bound``). ``P``,
-    ``r`` default to the paper's printed values; ``mu_given`` is reported even when that pair
-    does not satisfy (9) (then ``given_is_certificate`` is false and it bounds nothing).
-    """
-    Pp, rp = jp.printed
-    source = 'paper' if P is None and r is None else 'user'
-    P = Pp if P is None else np.asarray(P, dtype=np.float64)
-    r = rp if r is None else float(r)
-    m = disturbance_bound(jp.params, tau_bound)
-    chk = check_result(jp, k1=k1, k2=k2, sigma=sigma, h=h, P=P, r=r, source=source)
-    mu_given = (gomez_lmi.mu_bound(P, r, m, sigma=sigma)
-                if chk['P_min_eig'] > 0 and r > 0 else None)
-    t0 = time.perf_counter()
-    best = gomez_lmi.min_mu(k1, k2, sigma, h, m, **jp.coeffs, eps=eps, solver=solver)
-    seconds = time.perf_counter() - t0
-    return {'joint': jp.joint, 'k1': float(k1), 'k2': float(k2), 'sigma': float(sigma),
-            'h': float(h), 'tau_bound': float(tau_bound), 'm': m,
-            'given_source': source, 'P_given': _mat(P), 'r_given': float(r),
-            'mu_given': _f(mu_given), 'given_lmi_max_eig': chk['lmi_max_eig'],
-            'given_is_certificate': chk['satisfies'],
-            'feasible': bool(best.feasible), 'mu_min': _f(best.mu), 'cond_min': _f(best.cond),
-            'P_min': _mat(best.P), 'r_min': _f(best.r), 'certificate': _f(best.certificate),
-            'status': best.status, 'solver': best.solver, 'seconds': seconds}
-
-
-#: Tuning grid: total gain K = k1 + k2 as multiples of K_min, and the delayed share k2 / K.
-TUNE_K_FACTORS = (1.25, 1.5, 2.0, 3.0, 4.0, 6.0, 10.0, 20.0)
-TUNE_SHARES = (0.1, 0.2, 0.3, 0.4, 0.5)
-
-
-def tune_result(jp: JointProblem, *, sigma: float, h: float,
-                tau_bound: float = DEFAULT_TAU_BOUND, eps: float = 1e-7,
-                solver: str = DEFAULT_SOLVER) -> dict[str, Any]:
-    """The paper's tuning method (Sec. 3) as a small search.
-
-    Step 1: E has characteristic polynomial s^2 - a2 s - a1 - b1 (k1 + k2), so E + sigma I is
-    Hurwitz iff sigma < -a2/2 (= B_m / 2 J_m, trace E is fixed by the plant) and
-    K = k1 + k2 > K_min = (sigma^2 + a2 sigma - a1) / b1 (b1 < 0). Candidates: K on
-    ``TUNE_K_FACTORS`` x K_min plus the critically damped K_crit, each split as
-    k2 = share K for ``TUNE_SHARES`` (k1, k2 > 0), kept if ``hurwitz_margin`` < 0.
-    Steps 2-3: LMI (9) at the given h for each candidate (as min-mu problems: feasible iff (9)
-    is). Chosen: the feasible candidate with the smallest Theorem-4 bound mu (tightest
-    guaranteed error; the ranking does not depend on tau_bound), then re-solved by
-    :func:`solve_result` for its (P, r).
-    """
-    t0 = time.perf_counter()
-    sigma_limit = -jp.a2 / 2.0
-    out: dict[str, Any] = {'joint': jp.joint, 'sigma': float(sigma), 'h': float(h),
-                           'tau_bound': float(tau_bound), 'sigma_limit': sigma_limit,
-                           'K_min': None, 'K_crit': None, 'candidates': 0, 'hurwitz': 0,
-                           'feasible_candidates': 0, 'found': False, 'k1': None, 'k2': None,
-                           'hurwitz_margin': None, 'mu_min': None, 'lmi': None}
-    pk1, pk2 = jp.paper_gains
-    out['paper_gains'] = {
-        'k1': pk1, 'k2': pk2,
-        'hurwitz_margin': gomez_lmi.hurwitz_margin(pk1, pk2, sigma, **jp.coeffs)}
-    if not jp.b1 < 0:
-        raise ArgumentProblem(f'tune needs b1 < 0, got {jp.b1!r}')
-    if not sigma < sigma_limit:
-        out['reason'] = (f'sigma = {sigma:g} 1/s >= B_m/(2 J_m) = {sigma_limit:.6g} 1/s: '
-                         'E + sigma I cannot be Hurwitz for any gains (trace E = -B_m/J_m)')
-        out['seconds'] = time.perf_counter() - t0
-        return out
-    K_min = (sigma * sigma + jp.a2 * sigma - jp.a1) / jp.b1
-    K_crit = (jp.a2 * jp.a2 / 4.0 + jp.a1) / (-jp.b1)
-    base = K_min if K_min > 0 else max(K_crit, 1e-6) / 4.0
-    totals = sorted({base * f for f in TUNE_K_FACTORS} | ({K_crit} if K_crit > K_min else set()))
-    m = disturbance_bound(jp.params, tau_bound)
-    best: tuple[float, float, float, float] | None = None       # (mu, K, k1, k2)
-    n_cand = n_hurwitz = n_feasible = 0
-    for K in totals:
-        for share in TUNE_SHARES:
-            k1, k2 = (1.0 - share) * K, share * K
-            n_cand += 1
-            if not gomez_lmi.hurwitz_margin(k1, k2, sigma, **jp.coeffs) < 0:
-                continue
-            n_hurwitz += 1
-            res = gomez_lmi.min_mu(k1, k2, sigma, h, m, **jp.coeffs, eps=eps, solver=solver)
-            if not res.feasible:
-                continue
-            n_feasible += 1
-            if best is None or res.mu < best[0]:
-                best = (res.mu, K, k1, k2)
-    out.update({'K_min': K_min, 'K_crit': K_crit, 'candidates': n_cand, 'hurwitz': n_hurwitz,
-                'feasible_candidates': n_feasible})
-    pm = gomez_lmi.min_mu(pk1, pk2, sigma, h, m, **jp.coeffs, eps=eps, solver=solver)
-    out['paper_gains'].update({'lmi_feasible': bool(pm.feasible), 'mu_min': _f(pm.mu)})
-    if best is None:
-        out['reason'] = f'LMI (9) infeasible at h = {h:g} s for every candidate'
-    else:
-        mu, _, k1, k2 = best
-        out.update({'found': True, 'k1': k1, 'k2': k2, 'mu_min': mu,
-                    'hurwitz_margin': gomez_lmi.hurwitz_margin(k1, k2, sigma, **jp.coeffs),
-                    'lmi': solve_result(jp, k1=k1, k2=k2, sigma=sigma, h=h, eps=eps,
-                                        solver=solver)})
-        if not out['lmi']['feasible']:
-            out['found'] = False
-            out['reason'] = 'the chosen gains passed min-mu but not solve_theorem4'
-    out['seconds'] = time.perf_counter() - t0
-    return out
-
-
-# ---------------------------------------------------------------------------------- exact
-
-
-def _exact_terms(jp: JointProblem, k1: float, k2: float, h: float, d: float
-                 ) -> tuple[FloatArray, list[dde_roots.DelayTerm]]:
-    A = np.array([[0.0, 1.0], [jp.a1, jp.a2]])
-    T1 = np.array([[0.0, 0.0], [jp.b1 * k1, 0.0]])
-    T2 = np.array([[0.0, 0.0], [jp.b1 * k2, 0.0]])
-    return A, [(T1, float(d)), (T2, float(h) + float(d))]
-
-
-def crossing_analysis(jp: JointProblem, *, k1: float, k2: float, d: float = 0.0,
-                      h_cap: float = DEFAULT_H_SCAN, n_grid: int = 20000) -> dict[str, Any]:
-    """Exact imaginary-axis crossings in h of the equation of ``EXACT_EQUATION``.
-
-    Characteristic function p(s) + q(s) exp(-s h) with p(s) = s^2 - a2 s - a1 - b1 k1 e^{-s d},
-    q(s) = -b1 k2 e^{-s d}. A root s = j w (w > 0) exists for some h iff |p(j w)| = |b1 k2|;
-    such w lie in (0, W], W the positive root of W^2 - |a2| W - |a1| - |b1| (|k1| + |k2|) = 0.
-    They are found as sign changes of |p(j w)|^2 - (b1 k2)^2 on ``n_grid`` points of (0, 1.05 W]
-    refined by Brent's method (a tangential, double crossing frequency can be missed). Each w
-    gives the crossing delays h_k = h_0 + 2 pi k / w >= 0 with exp(-j w h_0) = -p(j w)/q(j w),
-    and the direction sign Re ds/dh there (+1: a root pair moves right). Counting unstable
-    roots from h = 0 (new roots of a retarded equation come from Re s = -inf) gives the exact
-    stable intervals in [0, h_cap] (Cooke and van den Driessche's method).
-
-    Returns:
-        dict: ``crossing_frequencies`` (rad/s), ``crossing_delays`` (s, sorted, <= h_cap),
-        ``directions`` (+1/-1 per delay), ``unstable_at_h0`` (number of roots with Re s > 0 at
-        h = 0), ``root_at_zero`` (s = 0 is a root for every h), ``stable_intervals`` (list of
-        [start, end] s; an end equal to h_cap means "at least up to h_cap"), and
-        ``h_stable_max`` (end of the interval starting at 0; None when the loop is stable for
-        every h >= 0; 0.0 when it is not stable at h = 0).
-    """
-    from scipy.optimize import brentq
-
-    a1, a2, b1 = jp.a1, jp.a2, jp.b1
-    d = float(d)
-    qabs = abs(b1 * k2)
-
-    def p(s: complex | NDArray[np.complex128]) -> Any:
-        return s * s - a2 * s - a1 - b1 * k1 * np.exp(-s * d)
-
-    def f(w: float | FloatArray) -> Any:
-        return np.abs(p(1j * np.asarray(w))) ** 2 - qabs ** 2
-
-    c = abs(a1) + abs(b1) * (abs(k1) + abs(k2))
-    W = 0.5 * (abs(a2) + math.sqrt(a2 * a2 + 4.0 * c))
-    n = max(int(n_grid), int(40 * W * d) + 1)
-    grid = np.linspace(W * 1e-9, 1.05 * W + 1e-9, n)
-    vals = f(grid)
-    freqs: list[float] = []
-    for i in range(n - 1 if qabs > 0 else 0):        # k2 = 0: the loop does not depend on h
-        if vals[i] == 0.0:
-            freqs.append(float(grid[i]))
-        elif vals[i] * vals[i + 1] < 0:
-            freqs.append(float(brentq(lambda w: float(f(w)), grid[i], grid[i + 1],
-                                      xtol=1e-14, rtol=1e-14)))
-    root_at_zero = abs(a1 + b1 * (k1 + k2)) <= 1e-12 * (1.0 + abs(a1) + abs(b1 * (k1 + k2)))
-    A, terms0 = _exact_terms(jp, k1, k2, 0.0, d)
-    roots0 = dde_roots.rightmost_roots(A, terms0, n_roots=8, re_min=0.0)
-    unstable0 = int(np.sum(roots0.real > 0))
-    if root_at_zero:
-        unstable0 = max(unstable0, 1)
-    events: list[tuple[float, int, float]] = []      # (h, direction, w)
-    first: float | None = None                       # smallest crossing delay (any h)
-    for w in freqs:
-        s = 1j * w
-        qv = -b1 * k2 * np.exp(-s * d)
-        h0 = float(np.mod(-np.angle(-p(s) / qv), 2.0 * np.pi) / w)   # exp(-s h0) = -p/q
-        first = h0 if first is None else min(first, h0)
-        dp = 2.0 * s - a2 + b1 * k1 * d * np.exp(-s * d)
-        dq = b1 * k2 * d * np.exp(-s * d)
-        k = 0
-        while h0 + 2.0 * np.pi * k / w <= h_cap:
-            hk = h0 + 2.0 * np.pi * k / w
-            e = np.exp(-s * hk)
-            dsdh = s * qv * e / (dp + (dq - hk * qv) * e)
-            events.append((hk, 1 if dsdh.real > 0 else -1, w))
-            k += 1
-    events.sort()
-    intervals: list[list[float]] = []
-    count = unstable0
-    start: float | None = 0.0 if count == 0 else None
-    for hk, direction, _ in events:
-        count = max(count + 2 * direction, 0)
-        if count > 0 and start is not None:
-            if hk > start:
-                intervals.append([start, hk])
-            start = None
-        elif count == 0 and start is None:
-            start = hk
-    if start is not None:
-        intervals.append([start, float(h_cap)])
-    h_stable_max = 0.0 if unstable0 > 0 else first
-    return {'equation': EXACT_EQUATION, 'crossing_frequencies': freqs,
-            'crossing_delays': [e[0] for e in events], 'directions': [e[1] for e in events],
-            'unstable_at_h0': unstable0, 'root_at_zero': bool(root_at_zero),
-            'stable_intervals': intervals, 'h_stable_max': h_stable_max,
-            'h_cap': float(h_cap), 'frequency_bound': W}
-
-
-def decay_h_intervals(jp: JointProblem, *, k1: float, k2: float, d: float, sigma: float,
-                      h_scan: float = DEFAULT_H_SCAN, n_scan: int = DEFAULT_N_SCAN,
-                      tol: float = 1e-9, guard: float = 0.1) -> dict[str, Any]:
-    """Delays h in [0, h_scan] with every root at Re s < -sigma (decay rate >= sigma).
-
-    Scan of alpha(h) + sigma (alpha = spectral abscissa, ``dde_roots``) at n_scan + 1 equal
-    steps, each sign change refined by Brent's method to ``tol`` (s); a window narrower than
-    h_scan / n_scan can be missed (as in :func:`dde_roots.stability_h_range`, which this equals
-    for d = 0). ``h_decay_sigma_max`` is the end of the interval that starts at h = 0 (0.0 if
-    h = 0 already fails; h_scan if it reaches the end of the scan: a lower bound then).
-    """
-    from scipy.optimize import brentq
-
-    re_min = -float(sigma) - float(guard)
-
-    def g(h: float) -> float:
-        A, terms = _exact_terms(jp, k1, k2, h, d)
-        try:
-            alpha = dde_roots.spectral_abscissa(A, terms, re_min=re_min)
-        except dde_roots.DdeError:
-            alpha = dde_roots.spectral_abscissa(A, terms)
-        return alpha + sigma
-
-    grid = np.linspace(0.0, float(h_scan), int(n_scan) + 1)
-    vals = [g(float(h)) for h in grid]
-    intervals: list[list[float]] = []
-    start: float | None = 0.0 if vals[0] < 0 else None
-    for i in range(1, grid.size):
-        lo, hi = float(grid[i - 1]), float(grid[i])
-        if (vals[i - 1] < 0) != (vals[i] < 0):
-            cross = hi if vals[i] == 0.0 else lo if vals[i - 1] == 0.0 else float(
-                brentq(g, lo, hi, xtol=tol))
-            if vals[i] < 0:
-                start = cross
-            elif start is not None:
-                intervals.append([start, cross])
-                start = None
-    if start is not None:
-        intervals.append([start, float(h_scan)])
-    first = intervals[0][1] if intervals and intervals[0][0] == 0.0 else 0.0
-    return {'sigma': float(sigma), 'decay_intervals': intervals, 'h_decay_sigma_max': first,
-            'reaches_scan_end': bool(intervals and intervals[-1][1] == float(h_scan)
-                                     and first == float(h_scan)),
-            'h_scan': float(h_scan), 'n_scan': int(n_scan), 'scan_step': float(h_scan) / n_scan}
-
-
-def exact_result(jp: JointProblem, *, k1: float, k2: float, h: float, d: float = 0.0,
-                 sigma: float = PUMA_SIGMA, h_scan: float = DEFAULT_H_SCAN,
-                 n_scan: int = DEFAULT_N_SCAN, n_roots: int = 4) -> dict[str, Any]:
-    """Rightmost roots at h, exact stable h range and the decay >= sigma h range.
-
-    See ``EXACT_EQUATION``, :func:`crossing_analysis` and :func:`decay_h_intervals`.
-    """
-    t0 = time.perf_counter()
-    A, terms = _exact_terms(jp, k1, k2, h, d)
-    roots = dde_roots.rightmost_roots(A, terms, n_roots=n_roots)
-    alpha = float(roots[0].real)
-    cross = crossing_analysis(jp, k1=k1, k2=k2, d=d, h_cap=h_scan)
-    decay = decay_h_intervals(jp, k1=k1, k2=k2, d=d, sigma=sigma, h_scan=h_scan, n_scan=n_scan)
-    out = {'joint': jp.joint, 'k1': float(k1), 'k2': float(k2), 'h': float(h), 'd': float(d),
-           'sigma': float(sigma), 'equation': EXACT_EQUATION,
-           'roots': [[float(z.real), float(z.imag)] for z in roots],
-           'spectral_abscissa': alpha, 'stable': alpha < 0, 'decay_at_least_sigma': alpha < -sigma}
-    out.update({k: v for k, v in cross.items() if k != 'equation'})
-    out.update({k: v for k, v in decay.items() if k != 'sigma'})
-    out['seconds'] = time.perf_counter() - t0
-    return out
 
 
 # ---------------------------------------------------------------------------------- parsers
@@ -855,13 +391,6 @@ def _text_exact(r: dict[str, Any]) -> list[str]:
     return lines
 
 
-def _emit(obj: dict[str, Any], lines: list[str], as_json: bool) -> None:
-    if as_json:
-        print(json.dumps(obj, sort_keys=True, allow_nan=False))
-    else:
-        print('\n'.join(lines))
-
-
 # ---------------------------------------------------------------------------------- main
 
 
@@ -882,7 +411,7 @@ def _run_check(args: argparse.Namespace) -> int:
     source = 'paper' if P is None and r is None else 'user'
     res = check_result(jp, k1=k1, k2=k2, sigma=sigma, h=h, P=Pp if P is None else P,
                        r=rp if r is None else r, source=source)
-    _emit({'command': 'gomez check', **res, 'units': UNITS}, _text_check(res), args.json)
+    emit({'command': 'gomez check', **res, 'units': UNITS}, args.json, _text_check(res))
     return 0 if res['satisfies'] else 1
 
 
@@ -941,7 +470,7 @@ def _run_solve(args: argparse.Namespace) -> int:
                   f'{args.gains_out}', file=sys.stderr)
         else:
             from delay_controller.gains import write_gains
-            contents = _gains_file_contents(results, jps, sigma, h, opts['eps'], opts['solver'])
+            contents = gains_file_contents(results, jps, sigma, h, opts['eps'], opts['solver'])
             try:
                 g = write_gains(args.gains_out, overwrite=args.overwrite, **contents)
             except GainsFileError as exc:
@@ -951,7 +480,7 @@ def _run_solve(args: argparse.Namespace) -> int:
                                  'certificate': dict(g.certificate)}
             lines.append(f'gains file {g.path} (sha256 {g.sha256[:16]}…): law {LAW_NAME}, '
                          f'model {MODEL_NAME}, delay h = {h:g} s')
-    _emit(out, lines, args.json)
+    emit(out, args.json, lines)
     return 0 if ok else 1
 
 
@@ -964,7 +493,7 @@ def _run_max_h(args: argparse.Namespace) -> int:
     h_cap = _num('--h-cap', args.h_cap, 100.0, positive=True)
     res = max_h_result(jp, k1=k1, k2=k2, sigma=sigma, tol=tol, h_start=h_start, h_cap=h_cap,
                        **_solver_opts(args))
-    _emit({'command': 'gomez max-h', **res, 'units': UNITS}, _text_max_h(res), args.json)
+    emit({'command': 'gomez max-h', **res, 'units': UNITS}, args.json, _text_max_h(res))
     return 0 if res['feasible'] else 1
 
 
@@ -977,7 +506,7 @@ def _run_mu(args: argparse.Namespace) -> int:
     P, r = _pr(args, jp)
     res = mu_result(jp, k1=k1, k2=k2, sigma=sigma, h=h, tau_bound=tau, P=P, r=r,
                     **_solver_opts(args))
-    _emit({'command': 'gomez mu', **res, 'units': UNITS}, _text_mu(res), args.json)
+    emit({'command': 'gomez mu', **res, 'units': UNITS}, args.json, _text_mu(res))
     return 0 if res['feasible'] else 1
 
 
@@ -987,7 +516,7 @@ def _run_tune(args: argparse.Namespace) -> int:
     h = _num('--h', args.h, PUMA_DELAY, positive=True)
     tau = _num('--tau-bound', args.tau_bound, DEFAULT_TAU_BOUND, nonneg=True)
     res = tune_result(jp, sigma=sigma, h=h, tau_bound=tau, **_solver_opts(args))
-    _emit({'command': 'gomez tune', **res, 'units': UNITS}, _text_tune(res), args.json)
+    emit({'command': 'gomez tune', **res, 'units': UNITS}, args.json, _text_tune(res))
     return 0 if res['found'] else 1
 
 
@@ -1002,7 +531,7 @@ def _run_exact(args: argparse.Namespace) -> int:
     n_roots = _int('--n-roots', args.n_roots, 4, 1)
     res = exact_result(jp, k1=k1, k2=k2, h=h, d=d, sigma=sigma, h_scan=h_scan, n_scan=n_scan,
                        n_roots=n_roots)
-    _emit({'command': 'gomez exact', **res, 'units': UNITS}, _text_exact(res), args.json)
+    emit({'command': 'gomez exact', **res, 'units': UNITS}, args.json, _text_exact(res))
     return 0
 
 
@@ -1021,7 +550,7 @@ def main(args: argparse.Namespace) -> int:
         return 2
     try:
         return run(args)
-    except (ArgumentProblem, gomez_lmi.LmiArgumentError, dde_roots.DdeError) as exc:
+    except ARGUMENT_ERRORS as exc:
         print(f'gomez {name}: {exc}', file=sys.stderr)
         return 2
     except LmiError as exc:

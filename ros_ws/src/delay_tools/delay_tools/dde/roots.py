@@ -27,8 +27,8 @@ from typing import Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.optimize import brentq
 
+from delay_tools.dde.search import negative_intervals
 from delay_tools.errors import DdeError
 
 FloatArray = NDArray[np.float64]
@@ -396,24 +396,7 @@ def stability_h_range(
 
     grid = np.linspace(0.0, float(h_max), int(n_scan) + 1)
     vals = np.array([g(float(h)) for h in grid])
-    intervals: list[tuple[float, float]] = []
-    start: float | None = 0.0 if vals[0] < 0 else None
-    for i in range(1, grid.size):
-        lo, hi = float(grid[i - 1]), float(grid[i])
-        if (vals[i - 1] < 0) != (vals[i] < 0):
-            if vals[i] == 0.0:
-                cross = hi
-            elif vals[i - 1] == 0.0:
-                cross = lo
-            else:
-                cross = float(brentq(g, lo, hi, xtol=tol))
-            if vals[i] < 0:
-                start = cross
-            elif start is not None:
-                intervals.append((start, cross))
-                start = None
-    if start is not None:
-        intervals.append((start, float(h_max)))
+    intervals = negative_intervals(g, grid, vals, xtol=tol)
     return HRange(tuple(intervals), float(sigma), float(h_max), float(h_max) / int(n_scan),
                   grid, vals - sigma)
 

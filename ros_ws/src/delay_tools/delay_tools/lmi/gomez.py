@@ -35,12 +35,13 @@ problem; every result's certificate is the largest eigenvalue of L recomputed in
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Callable, Mapping
+from typing import Any, Mapping
 
 import cvxpy as cp
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from delay_tools.dde.search import bracket_and_bisect
 from delay_tools.errors import LmiArgumentError, LmiError
 
 FloatArray = NDArray[np.float64]
@@ -207,6 +208,48 @@ def solve_theorem4(
     return Theorem4Result(feasible, Pv, rv, status, solver, cert, float(t.value), min_eig)
 
 
+@dataclass(frozen=True)
+class MaxHSearch:
+    """Outcome of :func:`max_h_search` (delays in s)."""
+
+    h_max: float              #: the answer of :func:`max_h`: h_cap if capped, else h_feasible
+    h_feasible: float         #: largest h found feasible (0.0 if not even 1e-9 s is)
+    h_infeasible: float       #: smallest h found infeasible (h_cap when capped)
+    capped: bool              #: (9) is still feasible at h_cap
+    solves: int               #: LMI solves made
+    certificates: Mapping[float, float]   #: h -> numpy certificate of the solve at h
+
+
+def max_h_search(
+    k1: float, k2: float, sigma: float, *, a1: float, a2: float, b1: float,
+    h_start: float = 0.1, h_cap: float = 100.0, tol: float = 1e-4, eps: float = 1e-7,
+    solver: str = DEFAULT_SOLVER,
+) -> MaxHSearch:
+    """The bisection of :func:`max_h`, with its bracket, its solve count and the certificates.
+
+    Brackets by halving/doubling from ``h_start`` (s), then bisects until the bracket is < tol
+    (s) (:func:`delay_tools.dde.search.bracket_and_bisect`).
+
+    Raises:
+        LmiArgumentError: bad argument; LmiError: the solver raised.
+    """
+    h_start = _real('h_start', h_start, positive=True)
+    h_cap = _real('h_cap', h_cap, positive=True)
+    tol = _real('tol', tol, positive=True)
+    certificates: dict[float, float] = {}
+    solves = 0
+
+    def ok(h: float) -> bool:
+        nonlocal solves
+        solves += 1
+        res = solve_theorem4(k1, k2, sigma, h, a1=a1, a2=a2, b1=b1, eps=eps, solver=solver)
+        certificates[h] = res.certificate
+        return bool(res.feasible)
+
+    lo, hi, capped = bracket_and_bisect(ok, start=h_start, cap=h_cap, tol=tol)
+    return MaxHSearch(h_cap if capped else lo, lo, hi, capped, solves, certificates)
+
+
 def max_h(
     k1: float, k2: float, sigma: float, *, a1: float, a2: float, b1: float,
     h_start: float = 0.1, h_cap: float = 100.0, tol: float = 1e-4, eps: float = 1e-7,
@@ -217,57 +260,13 @@ def max_h(
     Brackets by halving/doubling from ``h_start``, then bisects until the bracket is < tol
     (absolute, s). Returns the largest h found feasible (a lower bound within tol of h_max),
     0.0 when (9) is infeasible even at h = 1e-9 s (e.g. E + sigma I not Hurwitz), and h_cap when
-    it is still feasible there.
+    it is still feasible there (see :func:`max_h_search` for the bracket and the solve count).
 
     Raises:
         LmiArgumentError: bad argument; LmiError: the solver raised.
     """
-    h_start = _real('h_start', h_start, positive=True)
-    h_cap = _real('h_cap', h_cap, positive=True)
-    tol = _real('tol', tol, positive=True)
-
-    def ok(h: float) -> bool:
-        return solve_theorem4(k1, k2, sigma, h, a1=a1, a2=a2, b1=b1, eps=eps, solver=solver).feasible
-
-    lo, _, capped = bracket_and_bisect(ok, start=h_start, cap=h_cap, tol=tol)
-    return h_cap if capped else lo
-
-
-def bracket_and_bisect(ok: Callable[[float], bool], *, start: float, cap: float, tol: float,
-                       floor: float = 1e-9) -> tuple[float, float, bool]:
-    """Largest x with ``ok(x)`` for a feasible set (0, x_max): halve/double from ``start``
-    (up to ``cap``), then bisect until the bracket is < ``tol``.
-
-    Returns:
-        (lo, hi, capped): lo the largest x found ok (0.0 if not even ``floor`` is), hi the
-        smallest found not ok, capped True when ``cap`` itself is ok.
-    """
-    lo, hi = 0.0, min(start, cap)
-    if ok(hi):
-        lo = hi
-        while True:
-            if lo >= cap:
-                return cap, cap, True
-            hi = min(2.0 * lo, cap)
-            if not ok(hi):
-                break
-            lo = hi
-    else:
-        while hi > floor:
-            cand = 0.5 * hi
-            if ok(cand):
-                lo = cand
-                break
-            hi = cand
-        else:
-            return 0.0, hi, False
-    while hi - lo > tol:
-        mid = 0.5 * (lo + hi)
-        if ok(mid):
-            lo = mid
-        else:
-            hi = mid
-    return lo, hi, False
+    return max_h_search(k1, k2, sigma, a1=a1, a2=a2, b1=b1, h_start=h_start, h_cap=h_cap,
+                        tol=tol, eps=eps, solver=solver).h_max
 
 
 def mu_bound(P: ArrayLike, r: float, m_bound: float, *, sigma: float) -> float:

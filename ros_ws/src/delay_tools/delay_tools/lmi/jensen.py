@@ -252,7 +252,7 @@ class JensenMaxDelay:
 def max_delay(lmi: JensenLmi, *, start: float = 0.1, cap: float = 5.0, tol: float = 1e-3,
               eps_grid: Sequence[float] = DEFAULT_EPS_GRID) -> JensenMaxDelay:
     """Largest d (to ``tol`` s) with the LMI feasible: bracket from ``start`` then bisect."""
-    from delay_tools.lmi.gomez import bracket_and_bisect
+    from delay_tools.dde.search import bracket_and_bisect
     if not (math.isfinite(tol) and tol > 0):
         raise JensenLmiError(f'tol must be finite and > 0, got {tol}')
     t0 = time.perf_counter()

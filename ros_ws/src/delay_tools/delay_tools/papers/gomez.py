@@ -38,7 +38,7 @@ from delay_plant.motor_joints import PUMA_DELAY, PUMA_SIGMA
 
 from delay_tools.lmi import gomez as gomez_lmi
 from delay_tools.dde.roots import rightmost_roots
-from delay_tools.cli.gomez import (
+from delay_tools.design.gomez import (
     DEFAULT_H_SCAN, DEFAULT_N_SCAN, DEFAULT_TAU_BOUND, EXACT_EQUATION, check_result,
     crossing_analysis, decay_h_intervals, joint_problem, max_h_result, mu_result, solve_result)
 

@@ -1,0 +1,117 @@
+"""The one bracket-and-bisect and the one sign-change scan (with Brent refinement) of delay_tools.
+
+* :func:`bracket_and_bisect`: the largest x with ``ok(x)`` when the feasible set is an interval
+  (0, x_max): used for every "largest delay" bisection (LMI max-delay, Gomez max-h, frozen
+  margins).
+* :func:`sign_changes` / :func:`negative_intervals`: where a scalar function on a grid changes
+  between ``< 0`` and ``>= 0``, each change refined by Brent's method: used for the decay-rate
+  h ranges and the crossing-frequency search.
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike
+from scipy.optimize import brentq
+
+__all__ = ['BRENT_RTOL', 'bracket_and_bisect', 'negative_intervals', 'sign_changes']
+
+#: scipy's default relative tolerance of :func:`scipy.optimize.brentq` (4 machine epsilons).
+BRENT_RTOL = 4.0 * float(np.finfo(float).eps)
+
+
+def bracket_and_bisect(ok: Callable[[float], bool], *, start: float, cap: float, tol: float,
+                       floor: float = 1e-9) -> tuple[float, float, bool]:
+    """Largest x with ``ok(x)`` for a feasible set (0, x_max): halve/double from ``start``
+    (up to ``cap``), then bisect until the bracket is < ``tol``.
+
+    Args:
+        ok: the feasibility test (monotone: True below x_max, False above).
+        start: first x tried (same unit as x, e.g. s); cap: largest x tried.
+        tol: width of the final bracket (unit of x); floor: smallest x tried when halving.
+
+    Returns:
+        (lo, hi, capped): lo the largest x found ok (0.0 if not even ``floor`` is), hi the
+        smallest found not ok, capped True when ``cap`` itself is ok.
+    """
+    lo, hi = 0.0, min(start, cap)
+    if ok(hi):
+        lo = hi
+        while True:
+            if lo >= cap:
+                return cap, cap, True
+            hi = min(2.0 * lo, cap)
+            if not ok(hi):
+                break
+            lo = hi
+    else:
+        while hi > floor:
+            cand = 0.5 * hi
+            if ok(cand):
+                lo = cand
+                break
+            hi = cand
+        else:
+            return 0.0, hi, False
+    while hi - lo > tol:
+        mid = 0.5 * (lo + hi)
+        if ok(mid):
+            lo = mid
+        else:
+            hi = mid
+    return lo, hi, False
+
+
+def sign_changes(f: Callable[[float], float], grid: ArrayLike, values: Sequence[float] | None = None,
+                 *, xtol: float, rtol: float = BRENT_RTOL) -> list[tuple[float, bool]]:
+    """Where ``f`` changes between ``< 0`` and ``>= 0`` along ``grid``, refined by Brent's method.
+
+    Args:
+        f: scalar function of x.
+        grid: increasing x values, shape (n,), n >= 1.
+        values: f on ``grid`` if already computed (else evaluated here), shape (n,).
+        xtol, rtol: Brent's absolute (unit of x) and relative tolerances.
+
+    Returns:
+        (x, into_negative) per change, in grid order: x the refined point (a grid point where f
+        is exactly 0 is taken as is), ``into_negative`` True when f is < 0 after it.
+    """
+    xs = np.asarray(grid, dtype=np.float64)
+    vals = [float(f(float(x))) for x in xs] if values is None else [float(v) for v in values]
+    out: list[tuple[float, bool]] = []
+    for i in range(1, xs.size):
+        lo, hi = float(xs[i - 1]), float(xs[i])
+        if (vals[i - 1] < 0) != (vals[i] < 0):
+            if vals[i] == 0.0:
+                cross = hi
+            elif vals[i - 1] == 0.0:
+                cross = lo
+            else:
+                cross = float(brentq(f, lo, hi, xtol=xtol, rtol=rtol))
+            out.append((cross, vals[i] < 0))
+    return out
+
+
+def negative_intervals(f: Callable[[float], float], grid: ArrayLike,
+                       values: Sequence[float] | None = None, *, xtol: float,
+                       rtol: float = BRENT_RTOL) -> list[tuple[float, float]]:
+    """The x intervals of [grid[0], grid[-1]] where ``f < 0`` (ends refined by :func:`sign_changes`).
+
+    An interval still open at the end of the grid is closed at ``grid[-1]``. Arguments as in
+    :func:`sign_changes`; returns (start, end) pairs in the unit of x.
+    """
+    xs = np.asarray(grid, dtype=np.float64)
+    vals = [float(f(float(x))) for x in xs] if values is None else [float(v) for v in values]
+    intervals: list[tuple[float, float]] = []
+    start: float | None = float(xs[0]) if vals[0] < 0 else None
+    for cross, into_negative in sign_changes(f, xs, vals, xtol=xtol, rtol=rtol):
+        if into_negative:
+            start = cross
+        elif start is not None:
+            intervals.append((start, cross))
+            start = None
+    if start is not None:
+        intervals.append((start, float(xs[-1])))
+    return intervals
