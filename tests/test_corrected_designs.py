@@ -30,7 +30,8 @@ from delay_tools.loop.scenario import Scenario
 from delay_tools.loop.simulator import simulate
 from delay_tools.design.linearization import (double_integrator, error_dynamics_matrix,
                                                 frozen_abscissa, input_matrix, open_loop_growth,
-                                                pd_gain, spectral_design)
+                                                pd_gain)
+from delay_tools.design.spectral import spectral_design
 
 PARAMS = arm2dof.Arm2DofParams()
 DOUBLE_INTEGRATOR = double_integrator(2)

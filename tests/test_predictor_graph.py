@@ -58,8 +58,7 @@ def test_predictor_with_link_mass_error_through_the_graph(scale, tmp_path: Path,
 def test_jensen_lmi_gains_drive_the_joint_feedforward_node(tmp_path: Path, ros_context) -> None:
     """The corrected LMI's gains file, read by the controller node (law joint_feedforward), at
     the delay it is certified for: the graph equals the simulator and the arm tracks."""
-    from delay_tools.cli.jensen import jensen_checks, write_jensen_gains
-    from delay_tools.lmi.jensen import JensenLmi, bahrami_vertices
+    from delay_tools.lmi.jensen import JensenLmi, bahrami_vertices, jensen_checks, write_jensen_gains
     lmi = JensenLmi(bahrami_vertices(8))
     res = lmi.solve(0.15)
     assert res.feasible and res.K is not None

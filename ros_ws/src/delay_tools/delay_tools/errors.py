@@ -39,6 +39,10 @@ class DdeError(DelayToolsError, ValueError):
     """A DDE argument has a bad value or shape (the message names the parameter)."""
 
 
+class DesignError(DelayToolsError, ValueError):
+    """A gain-design or linearisation argument has a bad value or shape (the message names it)."""
+
+
 class ArgumentProblem(DelayToolsError, ValueError):
     """A command-line value is out of range (the message names the option; exit code 2)."""
 
@@ -46,4 +50,4 @@ class ArgumentProblem(DelayToolsError, ValueError):
 #: The errors a command line reports as the user's bad argument (exit 2); anything else that
 #: escapes a computation is a failure or a bug and is not disguised as one.
 ARGUMENT_ERRORS: tuple[type[Exception], ...] = (
-    ArgumentProblem, LmiArgumentError, JensenLmiError, DdeError, ScenarioError)
+    ArgumentProblem, LmiArgumentError, JensenLmiError, DdeError, DesignError, ScenarioError)

@@ -20,7 +20,6 @@ Exit codes: 0 done (feasible / margin found), 1 infeasible or failure, 2 bad arg
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 import time
@@ -28,51 +27,12 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from delay_tools.errors import LmiError
-from delay_tools.cli.jensen import (add_design_parser, add_formulation_options, jensen_max_delay, jensen_synth,
-                         spectral)
-
-#: Stability criterion of the nonlinear margin (``margin --sim``): over a run of
-#: ``SIM_DURATION`` s, max |q - q_r| over the last ``SIM_WINDOW`` s is below ``SIM_BOUND`` rad and
-#: not growing: at most ``SIM_GROWTH`` x the max over [``SIM_WINDOW``, T - ``SIM_WINDOW``) (after
-#: the start-up transient; that span covers about one period 2 pi s of the Bahrami reference, whose
-#: steady tracking error under delay is periodic, not decaying), or below ``SIM_SETTLED`` rad.
-SIM_DURATION = 10.0
-SIM_WINDOW = 2.0
-SIM_BOUND = 0.5
-SIM_GROWTH = 1.2
-SIM_SETTLED = 1e-3
-SIM_TOL = 5e-3   #: bisection tolerance of d_sim, s
-
-
-class ArgumentProblem(ValueError):
-    """A bad command-line value (exit 2)."""
-
-
-def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, (bool, np.bool_)):
-        return bool(obj)
-    if isinstance(obj, (int, np.integer)):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        v = float(obj)
-        return v if math.isfinite(v) else None
-    if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    return obj
-
-
-def _emit(obj: dict[str, Any], as_json: bool) -> None:
-    obj = _jsonable(obj)
-    if as_json:
-        print(json.dumps(obj, sort_keys=True, allow_nan=False))
-        return
-    for key in sorted(obj):
-        print(f'{key}: {obj[key]}')
+from delay_tools.cli.jensen import (add_design_parser, add_formulation_options, jensen_max_delay,
+                                    jensen_synth, spectral)
+from delay_tools.cli.output import emit
+from delay_tools.design.margins import (SIM_BOUND, SIM_DURATION, SIM_GROWTH, SIM_SETTLED, SIM_TOL,
+                                        SIM_WINDOW)
+from delay_tools.errors import ARGUMENT_ERRORS, ArgumentProblem, LmiError
 
 
 # ----------------------------------------------------------------------------------------------
@@ -230,7 +190,7 @@ def _max_delay(args: argparse.Namespace) -> int:
                              'bound': mm.bound, 'seconds': time.perf_counter() - t0,
                              'reading': 't > 0: strictly feasible; t < 0: the common eigenvalue '
                              'violation of (9)-(13) at best'}
-    _emit(out, args.json)
+    emit(out, args.json)
     return 0 if res.d_max is not None else 1
 
 
@@ -270,7 +230,7 @@ def _synth(args: argparse.Namespace) -> int:
                 return 1
             out['gains_file'] = str(gf.path)
             out['sha256'] = gf.sha256
-    _emit(out, args.json)
+    emit(out, args.json)
     return code
 
 
@@ -293,162 +253,15 @@ def _parse_sets(items: Sequence[str]) -> dict[str, Any]:
     return out
 
 
-def tracks(result: Any, *, window: float = SIM_WINDOW, bound: float = SIM_BOUND,
-           growth: float = SIM_GROWTH, settled: float = SIM_SETTLED) -> tuple[bool, float]:
-    """The stability criterion of ``margin --sim`` on a SimulationResult: (ok, last-window peak)."""
-    err = np.abs(result.tracking_error)
-    t = result.stamp_ns * 1e-9
-    t_end = float(t[-1])
-    last = err[t >= t_end - window]
-    before = err[(t >= window) & (t < t_end - window)]
-    if not np.all(np.isfinite(err)):
-        return False, math.inf
-    peak = float(last.max())
-    prev = float(before.max()) if before.size else math.inf
-    ok = peak < bound and (peak <= growth * prev or peak < settled)
-    return ok, peak
-
-
-def _simulate_ok(controller: str, params: dict[str, Any], d: float, *, duration: float,
-                 rate: float, gains: str | None) -> tuple[bool, float]:
-    from delay_tools.loop.scenario import Scenario
-    from delay_tools.loop.simulator import simulate
-    scenario = Scenario(controller=controller, controller_params=dict(params), duration=duration,
-                        delay=d, rate_hz=rate, gains_file=gains)
-    from delay_controller.errors import ControllerError
-    from delay_tools.errors import DelayToolsError
-    try:
-        res = simulate(scenario)
-    except (ControllerError, DelayToolsError):
-        raise
-    except (ValueError, ArithmeticError, np.linalg.LinAlgError):
-        return False, math.inf   # e.g. a non-finite command (CommandError): diverged
-    return tracks(res)
-
-
-def _sim_margin(controller: str, params: dict[str, Any], *, d_guess: float, duration: float,
-                rate: float, d_max: float, tol: float, gains: str | None) -> dict[str, Any]:
-    """Bracket then bisect the largest d that still tracks (assumed monotone; runs returned)."""
-    runs: list[dict[str, Any]] = []
-    t0 = time.perf_counter()
-    period = 1.0 / rate
-
-    def ok(d: float) -> tuple[bool, float]:
-        d = round(round(d / period) * period, 9)   # whole ticks: the relay delays by whole ticks
-        good, peak = _simulate_ok(controller, params, d, duration=duration, rate=rate,
-                                  gains=gains)
-        runs.append({'d': d, 'tracks': good, 'peak_last_window': peak})
-        return good, d
-
-    if not ok(0.0)[0]:
-        return {'d_sim': None, 'reason': 'does not track even at d = 0', 'runs': runs,
-                'seconds': time.perf_counter() - t0}
-    lo, hi = 0.0, None
-    d = min(max(d_guess, 2 * tol), d_max) if math.isfinite(d_guess) and d_guess > 0 else 0.1
-    while True:
-        good, d = ok(d)
-        if not good:
-            hi = d
-            break
-        lo = d
-        if d >= d_max:
-            return {'d_sim': lo, 'reason': f'tracks up to --d-max {d_max} s', 'runs': runs,
-                    'seconds': time.perf_counter() - t0, 'censored': True}
-        d = min(2.0 * d, d_max)
-    while hi - lo > tol:
-        good, mid = ok(0.5 * (lo + hi))
-        if mid <= lo or mid >= hi:
-            break                                  # tolerance below one tick
-        if good:
-            lo = mid
-        else:
-            hi = mid
-    return {'d_sim': lo, 'd_sim_unstable': hi, 'runs': runs, 'tol': tol,
-            'seconds': time.perf_counter() - t0}
-
-
-def _linear_matrices(controller: str, params: dict[str, Any], gains: str | None
-                     ) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
-    from delay_tools.dde.margin import computed_torque_matrices
-    info: dict[str, Any] = {}
-    if controller in ('computed_torque', 'predictor'):
-        from delay_controller.factory import COMPUTED_TORQUE_DEFAULTS
-        kp = np.broadcast_to(np.asarray(params.get('kp', COMPUTED_TORQUE_DEFAULTS['kp']),
-                                        dtype=np.float64), (2,))
-        kd = np.broadcast_to(np.asarray(params.get('kd', COMPUTED_TORQUE_DEFAULTS['kd']),
-                                        dtype=np.float64), (2,))
-        info.update(kp=kp.tolist(), kd=kd.tolist(), state='e = [q~; q~\']')
-        A, BK = computed_torque_matrices(kp, kd)
-        if controller == 'predictor':
-            info['note'] = ('predictor: with an exact model the delay leaves the loop, so the '
-                            'linearised margin of the predicted loop is inf; the value below is '
-                            'that of computed torque on the raw delayed error (for reference)')
-        return A, BK, info
-    if controller in ('lmi_nonminimal', 'joint_feedforward'):
-        from delay_controller.nonminimal_law import (JOINT_FEEDFORWARD_DEFAULTS,
-                                                     NONMINIMAL_DEFAULTS, gain_matrix)
-
-        from delay_tools.design.linearization import double_integrator, input_matrix
-        nonminimal = controller == 'lmi_nonminimal'
-        defaults = NONMINIMAL_DEFAULTS if nonminimal else JOINT_FEEDFORWARD_DEFAULTS
-        K_value = params.get('K', defaults['K'])
-        variant = str(params.get('variant', NONMINIMAL_DEFAULTS['variant']))
-        if gains:
-            from delay_controller.gains import read_gains
-            gf = read_gains(gains, law=controller, model='arm2dof')
-            if 'K' not in gf.matrices:
-                raise ArgumentProblem(f'{gains}: no matrix K')
-            K_value = np.asarray(gf.matrices['K'])
-            variant = 'planar' if K_value.shape[0] == 6 else '3d'
-            certified = gf.delay if gf.certificate.get('ok') else None
-            if nonminimal:
-                info['d_lmi_certified'] = certified
-            elif gf.design.get('formulation') == 'jensen':
-                info['d_certified'] = certified
-            else:
-                info['d_design'] = gf.delay      # spectral: a frozen-time design, no certificate
-            info['gains_design'] = dict(gf.design)
-            info['gains_sha256'] = gf.sha256
-        if nonminimal:
-            m = {'planar': 6, '3d': 12}.get(variant)
-            if m is None:
-                raise ArgumentProblem(f"variant must be 'planar' or '3d', got {variant!r}")
-            info.update(variant=variant, state='e = [pi~; v~]')
-        else:
-            m = 2
-            info.update(state='e = [q~; q~\']',
-                        d_exact_linear_model='double integrator: the A0(t) terms along q_r are '
-                        'ignored; d_frozen_linear includes them')
-        K = gain_matrix(K_value, m)
-        info.update(K_shape=list(K.shape), **({} if nonminimal else {'K': K.tolist()}))
-        return double_integrator(m), input_matrix(m) @ K, info
-    raise ArgumentProblem(f'unknown controller {controller!r}')
-
-
-def _frozen_margin(K: np.ndarray, *, samples: int = 16, tol: float = 1e-3) -> dict[str, Any]:
-    """Largest d with every frozen system (A0(t_i), B K, d) along q_r decaying (bisection)."""
-    from delay_tools.lmi.gomez import bracket_and_bisect
-    from delay_tools.lmi.jensen import bahrami_vertices
-    from delay_tools.design.linearization import frozen_abscissa
-    t0 = time.perf_counter()
-    A0s = bahrami_vertices(samples)
-    if frozen_abscissa(A0s, K, 0.0) >= 0:
-        return {'d_frozen_linear': None, 'reason': 'a frozen system is unstable even at d = 0',
-                'samples': samples, 'seconds': time.perf_counter() - t0}
-    lo, hi, capped = bracket_and_bisect(lambda d: frozen_abscissa(A0s, K, d) < 0, start=0.1,
-                                        cap=5.0, tol=tol, floor=tol)
-    return {'d_frozen_linear': lo, 'd_frozen_unstable': None if capped else hi,
-            'samples': samples, 'tol': tol, 'seconds': time.perf_counter() - t0}
-
-
 def _margin(args: argparse.Namespace) -> int:
     from delay_tools.dde.margin import computed_torque_margin, exact_delay_margin
+    from delay_tools.design.margins import frozen_margin, linear_matrices, sim_margin
     params = _parse_sets(args.set)
     if args.gains and args.controller not in ('lmi_nonminimal', 'joint_feedforward'):
         raise ArgumentProblem('--gains is only used with --controller lmi_nonminimal or '
                               'joint_feedforward')
     t0 = time.perf_counter()
-    A, BK, info = _linear_matrices(args.controller, params, args.gains)
+    A, BK, info = linear_matrices(args.controller, params, args.gains)
     d_lin = exact_delay_margin(A, BK)
     d_spec = exact_delay_margin(A, BK, method='spectral')
     out: dict[str, Any] = {
@@ -456,7 +269,7 @@ def _margin(args: argparse.Namespace) -> int:
         'd_exact_linear_spectral': d_spec, 'linear_seconds': time.perf_counter() - t0, **info,
     }
     if args.controller == 'joint_feedforward':
-        frozen = _frozen_margin(np.asarray(info['K']))
+        frozen = frozen_margin(np.asarray(info['K']))
         out['d_frozen_linear'] = frozen['d_frozen_linear']
         out['frozen'] = {**frozen, 'reading': 'largest d with every frozen linearisation along '
                          'q_r (A0(t_i) + B K e^{-s d}) decaying; d_exact_linear ignores A0\'s '
@@ -491,7 +304,7 @@ def _margin(args: argparse.Namespace) -> int:
             sim_params.update(taken)
         try:
             guess = out.get('d_frozen_linear') or d_lin
-            sim = _sim_margin(args.controller, sim_params, d_guess=guess if args.controller !=
+            sim = sim_margin(args.controller, sim_params, d_guess=guess if args.controller !=
                               'predictor' else 0.5, duration=args.duration, rate=args.rate,
                               d_max=args.d_max, tol=args.tol, gains=None)
         except (LawError, GainsFileError) as exc:
@@ -509,13 +322,14 @@ def _margin(args: argparse.Namespace) -> int:
         if args.controller != 'computed_torque':
             raise ArgumentProblem('--map-wn is for --controller computed_torque')
         out['map'] = _margin_map(args)
-    _emit(out, args.json)
+    emit(out, args.json)
     return 0
 
 
 def _margin_map(args: argparse.Namespace) -> list[dict[str, Any]]:
     """Exact linear (and with --sim nonlinear) margins of computed torque over (wn, zeta)."""
     from delay_tools.dde.margin import computed_torque_margin
+    from delay_tools.design.margins import sim_margin
     try:
         wns = [float(v) for v in args.map_wn.split(',')]
         zetas = [float(v) for v in args.map_zeta.split(',')]
@@ -530,7 +344,7 @@ def _margin_map(args: argparse.Namespace) -> list[dict[str, Any]]:
             row: dict[str, Any] = {'wn': wn, 'zeta': zeta, 'kp': kp, 'kd': kd,
                                    'd_exact_linear': computed_torque_margin(kp, kd)}
             if args.sim:
-                sim = _sim_margin('computed_torque', {'kp': [kp, kp], 'kd': [kd, kd],
+                sim = sim_margin('computed_torque', {'kp': [kp, kp], 'kd': [kd, kd],
                                                       'reference_time': 'stamp'},
                                   d_guess=row['d_exact_linear'], duration=args.duration,
                                   rate=args.rate, d_max=args.d_max, tol=args.tol, gains=None)
@@ -560,13 +374,10 @@ def main(args: argparse.Namespace) -> int:
     from delay_controller.errors import ControllerError
     try:
         return run(args)
-    except ArgumentProblem as exc:
+    except ARGUMENT_ERRORS as exc:   # bad options, design values (lmi), scenario values
         print(f'{label}: {exc}', file=sys.stderr)
         return 2
     except (ControllerError, LmiError) as exc:   # gains file / law problems, solver missing
         print(f'{label}: {exc}', file=sys.stderr)
         return 1
-    except ValueError as exc:   # bad design values (bahrami_lmi), bad scenario values
-        print(f'{label}: {exc}', file=sys.stderr)
-        return 2
 

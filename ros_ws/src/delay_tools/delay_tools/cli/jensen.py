@@ -17,13 +17,12 @@ import math
 import sys
 from typing import Any
 
-import numpy as np
+from delay_tools.cli.output import emit
+from delay_tools.errors import ArgumentProblem
 
 #: Samples of A0(t) per reference period for the LMI polytope and the spectral design.
 DEFAULT_LMI_SAMPLES = 24
 DEFAULT_SPECTRAL_SAMPLES = 16
-#: The certificate is rechecked on a grid this many times denser than the polytope's.
-DENSE_FACTOR = 4
 
 
 def add_formulation_options(p: argparse.ArgumentParser) -> None:
@@ -60,54 +59,14 @@ def add_design_parser(subparsers: argparse._SubParsersAction) -> None:  # type: 
 
 
 def _check_samples(samples: int) -> int:
-    from delay_tools.cli.bahrami import ArgumentProblem
     if not 1 <= samples <= 1000:
         raise ArgumentProblem(f'--samples must be in [1, 1000], got {samples}')
     return samples
 
 
-def _write(path: str, *, K: np.ndarray, d: float, design: dict[str, Any], scalars: dict[str, float],
-           solver: dict[str, Any], certificate: dict[str, Any], overwrite: bool) -> dict[str, Any]:
-    from delay_controller.gains import write_gains
-    from delay_plant.arm2dof import JOINT_NAMES
-    gf = write_gains(path, law='joint_feedforward', model='arm2dof', joint_names=JOINT_NAMES,
-                     delay=d, measurement_delay=d, design=design, matrices={'K': K},
-                     scalars=scalars, solver=solver, certificate=certificate, overwrite=overwrite)
-    return {'gains_file': str(gf.path), 'sha256': gf.sha256}
-
-
-def jensen_checks(res: Any, vertices: np.ndarray, samples: int) -> dict[str, Any]:
-    """The numpy rechecks of a feasible Jensen solve: the LMIs at its vertices and on a
-    ``DENSE_FACTOR`` x denser grid, and the frozen spectral abscissa of its K on that grid."""
-    from delay_tools.lmi.jensen import bahrami_vertices, certificate
-    from delay_tools.design.linearization import frozen_abscissa
-    dense_vertices = bahrami_vertices(DENSE_FACTOR * samples)
-    return {'certificate': certificate(res, vertices),
-            'certificate_dense': certificate(res, dense_vertices),
-            'frozen_abscissa_dense': frozen_abscissa(dense_vertices, res.K, res.d)}
-
-
-def write_jensen_gains(path: str, res: Any, samples: int, checks: dict[str, Any], *,
-                       solver: str, overwrite: bool) -> dict[str, Any]:
-    """The gains file of law joint_feedforward for a feasible Jensen solve ``res``."""
-    vertices, dense = checks['certificate'], checks['certificate_dense']
-    return _write(path, K=res.K, d=res.d,
-                  design={'formulation': 'jensen', 'samples': samples, 'reference': 'bahrami',
-                          'law_state': 'e = [q~; qd~]'},
-                  scalars={'margin': float(res.margin or 0.0),
-                           'lmi_dense_phi_max': dense['phi_max'],
-                           'eps_descriptor': float(res.eps_descriptor or 0.0),
-                           'frozen_abscissa_dense': checks['frozen_abscissa_dense']},
-                  solver={'name': solver, 'status': res.status, 'seconds': res.seconds},
-                  certificate={'lmi_vertices_phi_max': vertices['phi_max'],
-                               'minus_Pb_lambda_min': -vertices['Pb_min'],
-                               'ok': bool(vertices['ok'])},
-                  overwrite=overwrite)
-
-
 def jensen_max_delay(args: argparse.Namespace) -> int:
-    from delay_tools.cli.bahrami import ArgumentProblem, _emit
-    from delay_tools.lmi.jensen import JensenLmi, bahrami_vertices, certificate, max_delay
+    from delay_tools.design.linearization import DENSE_FACTOR, bahrami_vertices
+    from delay_tools.lmi.jensen import JensenLmi, certificate, max_delay
     if not args.tol > 0:
         raise ArgumentProblem(f'--tol must be > 0, got {args.tol}')
     samples = _check_samples(args.samples)
@@ -125,13 +84,13 @@ def jensen_max_delay(args: argparse.Namespace) -> int:
         out['eps_descriptor'] = res.best.eps_descriptor
         out['K'] = res.best.K.tolist() if res.best.K is not None else None
         out['certificate_dense'] = certificate(res.best, bahrami_vertices(DENSE_FACTOR * samples))
-    _emit(out, args.json)
+    emit(out, args.json)
     return 0 if res.d_max is not None else 1
 
 
 def jensen_synth(args: argparse.Namespace) -> int:
-    from delay_tools.cli.bahrami import ArgumentProblem, _emit
-    from delay_tools.lmi.jensen import JensenLmi, bahrami_vertices
+    from delay_tools.design.linearization import DENSE_FACTOR, bahrami_vertices
+    from delay_tools.lmi.jensen import JensenLmi, jensen_checks, write_jensen_gains
     if not (math.isfinite(args.d) and args.d > 0):
         raise ArgumentProblem(f'--d must be a finite number > 0, got {args.d}')
     samples = _check_samples(args.samples)
@@ -146,7 +105,7 @@ def jensen_synth(args: argparse.Namespace) -> int:
         if args.gains_out:
             out['gains_file'] = None
             out['gains_error'] = 'not written: the LMI is not feasible at this d'
-        _emit(out, args.json)
+        emit(out, args.json)
         return 1
     checks = jensen_checks(res, lmi.A0s, samples)
     out.update(K=res.K.tolist(), **checks)
@@ -162,14 +121,14 @@ def jensen_synth(args: argparse.Namespace) -> int:
         except GainsFileError as exc:
             print(f'lmi synth: {exc}', file=sys.stderr)
             return 1
-    _emit(out, args.json)
+    emit(out, args.json)
     return 0
 
 
 def spectral(args: argparse.Namespace) -> int:
-    from delay_tools.cli.bahrami import ArgumentProblem, _emit
-    from delay_tools.lmi.jensen import bahrami_vertices
-    from delay_tools.design.linearization import frozen_abscissa, spectral_design
+    from delay_tools.design.gains import write_joint_feedforward_gains
+    from delay_tools.design.linearization import DENSE_FACTOR, bahrami_vertices, frozen_abscissa
+    from delay_tools.design.spectral import spectral_design
     if not (math.isfinite(args.d) and args.d > 0):
         raise ArgumentProblem(f'--d must be a finite number > 0, got {args.d}')
     if args.max_iter < 1:
@@ -190,17 +149,16 @@ def spectral(args: argparse.Namespace) -> int:
     elif args.gains_out:
         from delay_controller.errors import GainsFileError
         try:
-            out.update(_write(args.gains_out, K=res.K, d=args.d,
-                              design={'method': 'spectral', 'samples': samples,
-                                      'reference': 'bahrami', 'law_state': 'e = [q~; qd~]'},
-                              scalars={'worst_abscissa': res.worst_abscissa,
-                                       'worst_abscissa_dense': dense},
-                              solver={'name': 'nelder-mead', 'status': 'local optimum',
-                                      'seconds': res.seconds},
-                              certificate={'frozen_abscissa': dense, 'ok': bool(dense < 0)},
-                              overwrite=args.overwrite))
+            out.update(write_joint_feedforward_gains(
+                args.gains_out, K=res.K, d=args.d,
+                design={'method': 'spectral', 'samples': samples, 'reference': 'bahrami',
+                        'law_state': 'e = [q~; qd~]'},
+                scalars={'worst_abscissa': res.worst_abscissa, 'worst_abscissa_dense': dense},
+                solver={'name': 'nelder-mead', 'status': 'local optimum', 'seconds': res.seconds},
+                certificate={'frozen_abscissa': dense, 'ok': bool(dense < 0)},
+                overwrite=args.overwrite))
         except GainsFileError as exc:
             print(f'design spectral: {exc}', file=sys.stderr)
             return 1
-    _emit(out, args.json)
+    emit(out, args.json)
     return 0 if out['decays'] else 1

@@ -1,4 +1,4 @@
-"""The arm's tracking-error dynamics linearised along a reference, and a spectral gain design.
+"""The arm's tracking-error dynamics linearised along a reference (A0(t) along q_r).
 
 For the law ``joint_feedforward`` (law (7)-(8) in joint coordinates, see
 delay_controller.nonminimal_law)::
@@ -22,24 +22,23 @@ O(fd_step^2), about 1e-10 here).
 (A0(t_i), B K, d) over the sample times (``delay_tools.dde.roots``); < 0 at every t_i is
 necessary for a K to work along the whole reference and (for a slowly varying A0) a heuristic
 for sufficiency - not a proof for the time-varying system; the LMI of ``jensen_lmi`` is.
-:func:`spectral_design` minimises it over diagonal PD gains (Nelder-Mead from several starts).
+:func:`delay_tools.design.spectral.spectral_design` minimises it over diagonal PD gains.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
 from typing import Callable, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.optimize import minimize
 
 from delay_controller.reference import ReferenceSample
 from delay_plant import arm2dof
 
 from delay_tools.dde import roots as dde_roots
+from delay_tools.errors import DesignError
 
 FloatArray = NDArray[np.float64]
 ReferenceFn = Callable[[float], ReferenceSample]
@@ -48,6 +47,9 @@ ReferenceFn = Callable[[float], ReferenceSample]
 DEFAULT_SAMPLES = 24
 #: Period of q_r = [sin t, cos 2t], s.
 BAHRAMI_PERIOD = 2.0 * math.pi
+#: A design made on N samples per period is rechecked on DENSE_FACTOR x N (between samples
+#: A0(t) may leave the sampled polytope).
+DENSE_FACTOR = 4
 
 
 def input_matrix(n: int = 2) -> FloatArray:
@@ -63,9 +65,9 @@ def double_integrator(n: int = 2) -> FloatArray:
 def sample_times(count: int = DEFAULT_SAMPLES, period: float = BAHRAMI_PERIOD) -> FloatArray:
     """``count`` equally spaced times in [0, period), s."""
     if count < 1:
-        raise ValueError(f'count must be >= 1, got {count}')
+        raise DesignError(f'count must be >= 1, got {count}')
     if not (math.isfinite(period) and period > 0):
-        raise ValueError(f'period must be finite and > 0, got {period}')
+        raise DesignError(f'period must be finite and > 0, got {period}')
     return np.linspace(0.0, period, int(count), endpoint=False)
 
 
@@ -89,24 +91,25 @@ def error_dynamics_matrices(params: arm2dof.Arm2DofParams, reference: ReferenceF
     """A0(t_i) for every t_i in ``times`` (s), shape (len(times), 4, 4)."""
     ts = np.atleast_1d(np.asarray(times, dtype=np.float64))
     if ts.ndim != 1 or ts.size == 0 or not np.all(np.isfinite(ts)):
-        raise ValueError('times must be a non-empty 1-D array of finite numbers')
+        raise DesignError('times must be a non-empty 1-D array of finite numbers')
     return np.stack([error_dynamics_matrix(params, reference, float(t)) for t in ts])
 
 
-def _stack(A0s: ArrayLike) -> FloatArray:
+def stack_vertices(A0s: ArrayLike) -> FloatArray:
+    """``A0s`` as a checked stack of shape (N, 2n, 2n), N >= 1 (one (2n, 2n) matrix is N = 1)."""
     arr = np.asarray(A0s, dtype=np.float64)
     if arr.ndim == 2:
         arr = arr[None]
     if arr.ndim != 3 or arr.shape[0] == 0 or arr.shape[1] != arr.shape[2] or arr.shape[1] % 2:
-        raise ValueError(f'A0s must have shape (N, 2n, 2n) with N >= 1, got {arr.shape}')
+        raise DesignError(f'A0s must have shape (N, 2n, 2n) with N >= 1, got {arr.shape}')
     if not np.all(np.isfinite(arr)):
-        raise ValueError('A0s must be finite')
+        raise DesignError('A0s must be finite')
     return arr
 
 
 def open_loop_growth(A0s: ArrayLike) -> float:
     """max over i of the largest real part of eig(A0(t_i)), 1/s (> 0: unstable without feedback)."""
-    return float(max(np.linalg.eigvals(A).real.max() for A in _stack(A0s)))
+    return float(max(np.linalg.eigvals(A).real.max() for A in stack_vertices(A0s)))
 
 
 def pd_gain(kp: ArrayLike, kd: ArrayLike) -> FloatArray:
@@ -114,10 +117,10 @@ def pd_gain(kp: ArrayLike, kd: ArrayLike) -> FloatArray:
     kp_arr = np.atleast_1d(np.asarray(kp, dtype=np.float64))
     kd_arr = np.atleast_1d(np.asarray(kd, dtype=np.float64))
     if kp_arr.shape != kd_arr.shape or kp_arr.ndim != 1:
-        raise ValueError(f'kp and kd must be vectors of one length, got {kp_arr.shape}, '
+        raise DesignError(f'kp and kd must be vectors of one length, got {kp_arr.shape}, '
                          f'{kd_arr.shape}')
     if np.any(~(kp_arr > 0)) or np.any(~(kd_arr > 0)) or not np.all(np.isfinite(kp_arr + kd_arr)):
-        raise ValueError(f'kp and kd must be finite and > 0, got {kp_arr.tolist()}, '
+        raise DesignError(f'kp and kd must be finite and > 0, got {kp_arr.tolist()}, '
                          f'{kd_arr.tolist()}')
     return -np.hstack((np.diag(kp_arr), np.diag(kd_arr)))
 
@@ -125,12 +128,12 @@ def pd_gain(kp: ArrayLike, kd: ArrayLike) -> FloatArray:
 def frozen_abscissa(A0s: ArrayLike, K: ArrayLike, d: float) -> float:
     """max_i of the spectral abscissa (1/s) of e' = A0(t_i) e + B K e(t - d)."""
     if not (math.isfinite(d) and d >= 0):
-        raise ValueError(f'd must be finite and >= 0, got {d}')
+        raise DesignError(f'd must be finite and >= 0, got {d}')
     K_arr = np.asarray(K, dtype=np.float64)
-    A0_arr = _stack(A0s)
+    A0_arr = stack_vertices(A0s)
     n = A0_arr.shape[-1] // 2
     if K_arr.shape != (n, 2 * n):
-        raise ValueError(f'K must have shape ({n}, {2 * n}), got {K_arr.shape}')
+        raise DesignError(f'K must have shape ({n}, {2 * n}), got {K_arr.shape}')
     BK = input_matrix(n) @ K_arr
     worst = -math.inf
     for A0 in A0_arr:
@@ -142,56 +145,13 @@ def frozen_abscissa(A0s: ArrayLike, K: ArrayLike, d: float) -> float:
     return worst
 
 
-@dataclass(frozen=True)
-class SpectralDesign:
-    """Result of :func:`spectral_design`."""
+def bahrami_vertices(samples: int, *, params: arm2dof.Arm2DofParams | None = None,
+                     reference: ReferenceFn | None = None) -> FloatArray:
+    """A0(t_i) of the Sec. VI arm along q_r = [sin t, cos 2t] at ``samples`` times per period.
 
-    d: float                  #: delay designed for, s
-    kp: FloatArray            #: per-joint position gains, 1/s^2, shape (n,)
-    kd: FloatArray            #: per-joint velocity gains, 1/s, shape (n,)
-    K: FloatArray             #: [-diag(kp), -diag(kd)], shape (n, 2n)
-    worst_abscissa: float     #: frozen_abscissa at the optimum, 1/s (< 0: every frozen system decays)
-    open_loop_growth: float   #: open_loop_growth of the samples, 1/s
-    evaluations: int          #: objective evaluations
-    seconds: float            #: wall time
-
-    @property
-    def decays(self) -> bool:
-        return self.worst_abscissa < 0
-
-
-def spectral_design(A0s: ArrayLike, d: float, *,
-                    starts: Sequence[Sequence[float]] = ((4.0, 4.0, 4.0, 4.0),
-                                                         (1.0, 1.0, 2.0, 2.0),
-                                                         (9.0, 9.0, 5.0, 5.0)),
-                    max_iter: int = 120) -> SpectralDesign:
-    """Per-joint PD gains minimising :func:`frozen_abscissa` at delay d (s).
-
-    The search runs on log-gains (so they stay positive) with Nelder-Mead from each start
-    [kp_1..kp_n, kd_1..kd_n] and keeps the best; a local optimum, reported as such.
+    Returns:
+        shape (samples, 4, 4), 1/s and 1/s^2 entries (:func:`error_dynamics_matrices`).
     """
-    A0_arr = _stack(A0s)
-    n = A0_arr.shape[-1] // 2
-    t0 = time.perf_counter()
-    count = 0
-
-    def objective(z: FloatArray) -> float:
-        nonlocal count
-        count += 1
-        g = np.exp(z)
-        return frozen_abscissa(A0_arr, pd_gain(g[:n], g[n:]), d)
-
-    best_z, best_f = None, math.inf
-    for start in starts:
-        s = np.asarray(start, dtype=np.float64)
-        if s.shape != (2 * n,) or np.any(~(s > 0)):
-            raise ValueError(f'each start must be {2 * n} positive gains, got {list(start)}')
-        res = minimize(objective, np.log(s), method='Nelder-Mead',
-                       options={'maxiter': max_iter, 'xatol': 1e-3, 'fatol': 1e-4})
-        if float(res.fun) < best_f:
-            best_z, best_f = np.asarray(res.x), float(res.fun)
-    assert best_z is not None
-    g = np.exp(best_z)
-    return SpectralDesign(d=float(d), kp=g[:n], kd=g[n:], K=pd_gain(g[:n], g[n:]),
-                          worst_abscissa=best_f, open_loop_growth=open_loop_growth(A0_arr),
-                          evaluations=count, seconds=time.perf_counter() - t0)
+    from delay_controller.reference import bahrami_reference
+    return error_dynamics_matrices(params or arm2dof.Arm2DofParams(),
+                                   reference or bahrami_reference, sample_times(samples))

@@ -47,14 +47,15 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any, Callable, Sequence
+from typing import Any, Sequence
 
 import cvxpy as cp
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from delay_tools.errors import JensenLmiError, LmiError
-from delay_tools.design.linearization import input_matrix
+from delay_tools.design.linearization import (DENSE_FACTOR, bahrami_vertices, frozen_abscissa,
+                                              input_matrix)
 
 FloatArray = NDArray[np.float64]
 
@@ -273,12 +274,38 @@ def max_delay(lmi: JensenLmi, *, start: float = 0.1, cap: float = 5.0, tol: floa
                           time.perf_counter() - t0, capped)
 
 
-def bahrami_vertices(samples: int, *, params: Any = None,
-                     reference: Callable | None = None) -> FloatArray:
-    """A0(t_i) of the Sec. VI arm along q_r = [sin t, cos 2t] at ``samples`` times per period."""
-    from delay_controller.reference import bahrami_reference
-    from delay_plant import arm2dof
+def jensen_checks(res: JensenResult, vertices: ArrayLike, samples: int) -> dict[str, Any]:
+    """The numpy rechecks of a feasible Jensen solve: the LMIs at its vertices and on a
+    ``DENSE_FACTOR`` x denser grid, and the frozen spectral abscissa (1/s) of its K on that grid.
 
-    from delay_tools.design.linearization import error_dynamics_matrices, sample_times
-    return error_dynamics_matrices(params or arm2dof.Arm2DofParams(),
-                                   reference or bahrami_reference, sample_times(samples))
+    Args:
+        res: a feasible :class:`JensenResult`; vertices: its polytope, shape (N, 4, 4);
+        samples: the samples per period that polytope was built from.
+    """
+    dense_vertices = bahrami_vertices(DENSE_FACTOR * samples)
+    return {'certificate': certificate(res, vertices),
+            'certificate_dense': certificate(res, dense_vertices),
+            'frozen_abscissa_dense': frozen_abscissa(dense_vertices, res.K, res.d)}
+
+
+def write_jensen_gains(path: str, res: JensenResult, samples: int, checks: dict[str, Any], *,
+                       solver: str, overwrite: bool) -> dict[str, Any]:
+    """The gains file of law joint_feedforward for a feasible Jensen solve ``res``.
+
+    ``checks`` is :func:`jensen_checks` of ``res``; returns ``{'gains_file', 'sha256'}``.
+    """
+    from delay_tools.design.gains import write_joint_feedforward_gains
+    vertices, dense = checks['certificate'], checks['certificate_dense']
+    return write_joint_feedforward_gains(
+        path, K=res.K, d=res.d,
+        design={'formulation': 'jensen', 'samples': samples, 'reference': 'bahrami',
+                'law_state': 'e = [q~; qd~]'},
+        scalars={'margin': float(res.margin or 0.0),
+                 'lmi_dense_phi_max': dense['phi_max'],
+                 'eps_descriptor': float(res.eps_descriptor or 0.0),
+                 'frozen_abscissa_dense': checks['frozen_abscissa_dense']},
+        solver={'name': solver, 'status': res.status, 'seconds': res.seconds},
+        certificate={'lmi_vertices_phi_max': vertices['phi_max'],
+                     'minus_Pb_lambda_min': -vertices['Pb_min'],
+                     'ok': bool(vertices['ok'])},
+        overwrite=overwrite)

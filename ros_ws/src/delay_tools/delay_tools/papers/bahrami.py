@@ -39,7 +39,7 @@ def analytic_results(out_dir: Path) -> dict[str, Any]:
     from delay_controller.gains import write_gains
     from delay_plant.arm2dof import JOINT_NAMES
 
-    from delay_tools.cli.bahrami import _linear_matrices, _sim_margin
+    from delay_tools.design.margins import linear_matrices, sim_margin
     from delay_tools.lmi.bahrami import max_delay, max_margin, necessary_conditions, synthesize
     from delay_tools.dde.margin import computed_torque_margin, exact_delay_margin
 
@@ -58,14 +58,14 @@ def analytic_results(out_dir: Path) -> dict[str, Any]:
     sweep = out_dir / 'lmi_repaired_any_delay.yaml'
     write_gains(sweep, model='arm2dof', joint_names=JOINT_NAMES, measurement_delay=None,
                 overwrite=True, **fields)
-    A, BK, _ = _linear_matrices('lmi_nonminimal', {}, str(gains))
+    A, BK, _ = linear_matrices('lmi_nonminimal', {}, str(gains))
     lmi_exact = exact_delay_margin(A, BK)
-    lmi_sim = _sim_margin('lmi_nonminimal', {}, d_guess=PAPER['d_ana'], duration=DURATION,
-                          rate=RATE_HZ, d_max=2.0, tol=5e-3, gains=str(sweep))
+    lmi_sim = sim_margin('lmi_nonminimal', {}, d_guess=PAPER['d_ana'], duration=DURATION,
+                         rate=RATE_HZ, d_max=2.0, tol=5e-3, gains=str(sweep))
     ct = {'kp': [16.0, 16.0], 'kd': [8.0, 8.0], 'reference_time': 'stamp'}
     ct_exact = computed_torque_margin(16.0, 8.0)
-    ct_sim = _sim_margin('computed_torque', ct, d_guess=0.15, duration=DURATION, rate=500.0,
-                         d_max=1.0, tol=5e-3, gains=None)
+    ct_sim = sim_margin('computed_torque', ct, d_guess=0.15, duration=DURATION, rate=500.0,
+                        d_max=1.0, tol=5e-3, gains=None)
     return {
         'paper': PAPER,
         'printed_set': {
@@ -89,13 +89,13 @@ def corrected_results(out_dir: Path) -> dict[str, Any]:
     """The corrected designs for law joint_feedforward: the Jensen LMI (d_max, a K at 0.15 s and
     its linear, frozen and nonlinear margins; infeasible at 0.43 s) and the spectral design at
     0.43 s (does any per-joint PD make every frozen linearisation decay?)."""
-    from delay_tools.cli.bahrami import _frozen_margin, _linear_matrices, _sim_margin, tracks
     from delay_tools.dde.margin import exact_delay_margin
-    from delay_tools.cli.jensen import jensen_checks, write_jensen_gains
-    from delay_tools.lmi.jensen import JensenLmi, bahrami_vertices, max_delay
+    from delay_tools.design.linearization import bahrami_vertices, open_loop_growth
+    from delay_tools.design.margins import frozen_margin, linear_matrices, sim_margin, tracks
+    from delay_tools.design.spectral import spectral_design
+    from delay_tools.lmi.jensen import JensenLmi, jensen_checks, max_delay, write_jensen_gains
     from delay_tools.loop.scenario import Scenario
     from delay_tools.loop.simulator import simulate
-    from delay_tools.design.linearization import open_loop_growth, spectral_design
 
     vertices = bahrami_vertices(JENSEN_SAMPLES)
     lmi = JensenLmi(vertices)
@@ -114,13 +114,13 @@ def corrected_results(out_dir: Path) -> dict[str, Any]:
         gains = out_dir / f'jensen_d{JENSEN_DESIGN_D:g}.yaml'
         write_jensen_gains(str(gains), design, JENSEN_SAMPLES, checks, solver='CLARABEL',
                            overwrite=True)
-        A, BK, _ = _linear_matrices('joint_feedforward', {'K': K.tolist()}, None)
-        sim = _sim_margin('joint_feedforward', {'K': K.tolist()}, d_guess=JENSEN_DESIGN_D,
-                          duration=DURATION, rate=RATE_HZ, d_max=1.0, tol=5e-3, gains=None)
+        A, BK, _ = linear_matrices('joint_feedforward', {'K': K.tolist()}, None)
+        sim = sim_margin('joint_feedforward', {'K': K.tolist()}, d_guess=JENSEN_DESIGN_D,
+                         duration=DURATION, rate=RATE_HZ, d_max=1.0, tol=5e-3, gains=None)
         jensen.update(K=K.tolist(), gains_file=str(gains),
                       certificate_dense_ok=checks['certificate_dense']['ok'],
                       d_exact_linear_of_K=exact_delay_margin(A, BK),
-                      d_frozen_linear_of_K=_frozen_margin(K)['d_frozen_linear'],
+                      d_frozen_linear_of_K=frozen_margin(K)['d_frozen_linear'],
                       d_sim_of_K=sim.get('d_sim'))
     spec = spectral_design(bahrami_vertices(SPECTRAL_SAMPLES), PAPER['d_ana'],
                            max_iter=SPECTRAL_ITER)
@@ -181,7 +181,7 @@ def experiment(out_dir: Path, gains: str, *, overwrite: bool,
             delay=PAPER['d_ana'], rate_hz=RATE_HZ, duration=DURATION,
             controller='joint_feedforward', controller_params={'K': spectral['K']})
     results = {name: _run(name, scenario, out_dir, overwrite) for name, scenario in runs.items()}
-    from delay_tools.cli.bahrami import tracks
+    from delay_tools.design.margins import tracks
     for name in results:
         if name.startswith(('spot_check', 'jensen', 'spectral')):
             states, reference = results[name]['series']
