@@ -16,9 +16,9 @@ Two independent methods:
   the crossing delays d = ((-arg z) mod 2 pi) / w (+ 2 pi n / w); the margin is the smallest one,
   refined by a secant iteration on Re s(d) of the Newton-tracked root.
 * ``'spectral'``: Chebyshev collocation of the infinitesimal generator (Breda, Maset &
-  Vermiglio) gives the rightmost roots at any d, refined by Newton's method on
-  det T(s) (s <- s - 1 / tr(T(s)^-1 T'(s))); the margin is the first zero of the rightmost real
-  part, bracketed on a geometric grid of d and found by Brent's method.
+  Vermiglio) gives the rightmost roots at any d, refined by Newton's method (both from
+  :mod:`delay_tools.dde.roots`); the margin is the first zero of the rightmost real part,
+  bracketed on a geometric grid of d and found by Brent's method.
 
 For the computed-torque loop per joint, e'' = -kd e'(t-d) - kp e(t-d), the margin has a closed
 form (:func:`computed_torque_margin`): w^2 = (kd^2 + sqrt(kd^4 + 4 kp^2)) / 2 and
@@ -36,6 +36,7 @@ import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import brentq
 
+from delay_tools.dde.roots import collocation_matrix, refine_root
 from delay_tools.errors import DdeError
 
 FloatArray = NDArray[np.float64]
@@ -63,49 +64,18 @@ def _check_d(d: float) -> float:
     return d
 
 
-def _cheb(n: int) -> tuple[FloatArray, FloatArray]:
-    """Chebyshev points x_j = cos(pi j / n) (x_0 = 1) and differentiation matrix (Trefethen)."""
-    x = np.cos(np.pi * np.arange(n + 1) / n)
-    c = np.ones(n + 1)
-    c[0] = c[-1] = 2.0
-    c *= (-1.0) ** np.arange(n + 1)
-    dx = x[:, None] - x[None, :]
-    Dm = np.outer(c, 1.0 / c) / (dx + np.eye(n + 1))
-    Dm -= np.diag(Dm.sum(axis=1))
-    return x, Dm
-
-
-def _char(A0: FloatArray, A1: FloatArray, d: float, s: complex) -> tuple[ComplexArray, ComplexArray]:
-    k = A0.shape[0]
-    ez = np.exp(-s * d)
-    T = s * np.eye(k) - A0 - A1 * ez
-    dT = np.eye(k) + d * A1 * ez
-    return T, dT
-
-
 def newton_root(A: ArrayLike, BK: ArrayLike, d: float, s0: complex, *, tol: float = 1e-13,
                 max_iter: int = 50) -> tuple[complex, bool]:
-    """Refine a characteristic root near s0 by Newton's method on det T(s).
+    """Refine a characteristic root near s0 (1/s) of det(s I - A - BK exp(-s d)) = 0.
+
+    :func:`delay_tools.dde.roots.refine_root` on the one-delay system.
 
     Returns:
-        (root, converged).  Uses s <- s - 1 / tr(T(s)^-1 T'(s)), T(s) = sI - A - BK exp(-s d).
+        (root, converged); (s0, False) when the refinement fails.
     """
     A0, A1 = _pair(A, BK)
     d = _check_d(d)
-    s = complex(s0)
-    for _ in range(max_iter):
-        T, dT = _char(A0, A1, d, s)
-        try:
-            tr = complex(np.trace(np.linalg.solve(T, dT)))
-        except np.linalg.LinAlgError:
-            return s, True  # T singular: s is a root to working precision
-        if tr == 0:
-            return s, False
-        step = 1.0 / tr
-        s -= step
-        if abs(step) <= tol * max(1.0, abs(s)):
-            return s, True
-    return s, False
+    return refine_root(s0, A0, [(A1, d)], tol=tol, max_iter=max_iter)
 
 
 def characteristic_roots(A: ArrayLike, BK: ArrayLike, d: float, *, n: int = 32,
@@ -124,17 +94,11 @@ def characteristic_roots(A: ArrayLike, BK: ArrayLike, d: float, *, n: int = 32,
     """
     A0, A1 = _pair(A, BK)
     d = _check_d(d)
-    k = A0.shape[0]
     if d == 0.0:
         return np.array(sorted(np.linalg.eigvals(A0 + A1), key=lambda z: -z.real))
     if n < 2:
         raise DdeError(f'n must be >= 2, got {n}')
-    _, Dn = _cheb(n)
-    # theta_j = d (x_j - 1) / 2 in [-d, 0]; d/dtheta = (2/d) d/dx.
-    G = np.kron((2.0 / d) * Dn, np.eye(k))
-    G[:k, :] = 0.0
-    G[:k, :k] = A0
-    G[:k, n * k:] = A1
+    G = collocation_matrix(A0, [(A1, d)], n)  # boundary row A0 phi(0) + A1 phi(-d)
     approx = np.linalg.eigvals(G)
     approx = approx[np.argsort(-approx.real)][:max(count, 1)]
     if not refine:

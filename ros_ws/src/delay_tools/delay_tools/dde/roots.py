@@ -203,6 +203,25 @@ def _newton_iter(s0: complex, a0: FloatArray, terms: _Terms, tol: float,
     return (s, True) if _is_root(s, a0, terms) else (s0, False)
 
 
+def refine_root(s0: complex, A0: ArrayLike, delays: Sequence[DelayTerm], *, tol: float = 1e-13,
+                max_iter: int = 30) -> tuple[complex, bool]:
+    """Newton refinement of a characteristic root near ``s0`` (1/s): the package's one.
+
+    Newton's method on the bordered system [Delta(s) v = 0, c^H v = 1] (c, v start as the
+    smallest right singular vector of Delta(s0)); stops when the step in s is below
+    ``tol`` (1 + |s|) or after ``max_iter`` iterations.
+
+    Returns:
+        (root, True) when the smallest singular value of Delta(root) is ~0 (relative 1e-9),
+        else (s0, False).
+
+    Raises:
+        DdeError: bad system.
+    """
+    a0, terms = _system(A0, delays)
+    return _newton(complex(s0), a0, terms, float(tol), int(max_iter))
+
+
 def _dedupe(roots: list[complex], tol: float) -> list[complex]:
     out: list[complex] = []
     for z in roots:
