@@ -34,9 +34,9 @@ from typing import Literal
 import numpy as np
 import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
-from scipy.optimize import brentq
 
 from delay_tools.dde.roots import collocation_matrix, refine_root
+from delay_tools.dde.search import sign_changes
 from delay_tools.errors import DdeError
 
 FloatArray = NDArray[np.float64]
@@ -251,12 +251,10 @@ def exact_delay_margin(A: ArrayLike, BK: ArrayLike, *, method: Method = 'kroneck
         def f(dd: float) -> float:
             return float(characteristic_roots(A0, A1, dd, n=n, count=4)[0].real)
 
-        prev = 1e-3 * float(grid[0])   # below the grid: A + BK Hurwitz makes this stable
-        for dd in grid:
-            if f(float(dd)) >= 0.0:
-                return float(brentq(f, prev, float(dd), xtol=1e-14, rtol=1e-13))
-            prev = float(dd)
-        return math.inf
+        # below the grid, 1e-3 grid[0] is stable (A + BK Hurwitz): the first change is into >= 0
+        first = sign_changes(f, np.concatenate(([1e-3 * float(grid[0])], grid)), xtol=1e-14,
+                             rtol=1e-13, first=True)
+        return first[0][0] if first else math.inf
     raise DdeError(f"method must be 'kronecker' or 'spectral', got {method!r}")
 
 

@@ -65,23 +65,31 @@ def bracket_and_bisect(ok: Callable[[float], bool], *, start: float, cap: float,
 
 
 def sign_changes(f: Callable[[float], float], grid: ArrayLike, values: Sequence[float] | None = None,
-                 *, xtol: float, rtol: float = BRENT_RTOL) -> list[tuple[float, bool]]:
+                 *, xtol: float, rtol: float = BRENT_RTOL,
+                 first: bool = False) -> list[tuple[float, bool]]:
     """Where ``f`` changes between ``< 0`` and ``>= 0`` along ``grid``, refined by Brent's method.
 
     Args:
         f: scalar function of x.
         grid: increasing x values, shape (n,), n >= 1.
-        values: f on ``grid`` if already computed (else evaluated here), shape (n,).
+        values: f on ``grid`` if already computed (else evaluated here, point by point), (n,).
         xtol, rtol: Brent's absolute (unit of x) and relative tolerances.
+        first: stop at the first change (the grid beyond it is not evaluated).
 
     Returns:
         (x, into_negative) per change, in grid order: x the refined point (a grid point where f
         is exactly 0 is taken as is), ``into_negative`` True when f is < 0 after it.
     """
     xs = np.asarray(grid, dtype=np.float64)
-    vals = [float(f(float(x))) for x in xs] if values is None else [float(v) for v in values]
+    cache = None if values is None else [float(v) for v in values]
+
+    def value(i: int) -> float:
+        return float(f(float(xs[i]))) if cache is None else cache[i]
+
+    vals: list[float] = [value(0)] if xs.size else []
     out: list[tuple[float, bool]] = []
     for i in range(1, xs.size):
+        vals.append(value(i))
         lo, hi = float(xs[i - 1]), float(xs[i])
         if (vals[i - 1] < 0) != (vals[i] < 0):
             if vals[i] == 0.0:
@@ -91,6 +99,8 @@ def sign_changes(f: Callable[[float], float], grid: ArrayLike, values: Sequence[
             else:
                 cross = float(brentq(f, lo, hi, xtol=xtol, rtol=rtol))
             out.append((cross, vals[i] < 0))
+            if first:
+                break
     return out
 
 
