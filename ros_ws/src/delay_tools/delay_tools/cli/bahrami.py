@@ -255,7 +255,8 @@ def _parse_sets(items: Sequence[str]) -> dict[str, Any]:
 
 def _margin(args: argparse.Namespace) -> int:
     from delay_tools.dde.margin import computed_torque_margin, exact_delay_margin
-    from delay_tools.design.margins import frozen_margin, linear_matrices, sim_margin
+    from delay_tools.design.margins import (frozen_margin, gains_file_params, linear_matrices,
+                                            sim_margin)
     params = _parse_sets(args.set)
     if args.gains and args.controller not in ('lmi_nonminimal', 'joint_feedforward'):
         raise ArgumentProblem('--gains is only used with --controller lmi_nonminimal or '
@@ -289,14 +290,7 @@ def _margin(args: argparse.Namespace) -> int:
         if args.gains:
             # the bisection runs the file's K at every delay it tries: hand K over as a
             # parameter (the law refuses a gains file designed for another delay, by design)
-            from delay_controller.gains import read_gains
-            gf = read_gains(args.gains, law=args.controller, model='arm2dof')
-            K_file = np.asarray(gf.matrices['K'])
-            taken = {'K': K_file.tolist()}
-            if args.controller == 'lmi_nonminimal':
-                taken['variant'] = 'planar' if K_file.shape[0] == 6 else '3d'
-                if 'inertia_fill' in gf.design:
-                    taken['inertia_fill'] = str(gf.design['inertia_fill'])
+            taken = gains_file_params(args.controller, args.gains)
             clash = sorted(set(taken) & set(sim_params))
             if clash:
                 raise ArgumentProblem(f'--set {", ".join(clash)} conflicts with --gains '
@@ -305,8 +299,8 @@ def _margin(args: argparse.Namespace) -> int:
         try:
             guess = out.get('d_frozen_linear') or d_lin
             sim = sim_margin(args.controller, sim_params, d_guess=guess if args.controller !=
-                              'predictor' else 0.5, duration=args.duration, rate=args.rate,
-                              d_max=args.d_max, tol=args.tol, gains=None)
+                             'predictor' else 0.5, duration=args.duration, rate=args.rate,
+                             d_max=args.d_max, tol=args.tol, gains=None)
         except (LawError, GainsFileError) as exc:
             print(f'margin --sim: {exc} (is {args.controller!r} registered in '
                   f'delay_controller.factory.LAW_FACTORIES?)', file=sys.stderr)
@@ -328,8 +322,7 @@ def _margin(args: argparse.Namespace) -> int:
 
 def _margin_map(args: argparse.Namespace) -> list[dict[str, Any]]:
     """Exact linear (and with --sim nonlinear) margins of computed torque over (wn, zeta)."""
-    from delay_tools.dde.margin import computed_torque_margin
-    from delay_tools.design.margins import sim_margin
+    from delay_tools.design.margins import margin_map
     try:
         wns = [float(v) for v in args.map_wn.split(',')]
         zetas = [float(v) for v in args.map_zeta.split(',')]
@@ -337,20 +330,8 @@ def _margin_map(args: argparse.Namespace) -> list[dict[str, Any]]:
         raise ArgumentProblem('--map-wn and --map-zeta take comma-separated numbers') from None
     if not all(v > 0 for v in wns + zetas):
         raise ArgumentProblem('--map-wn and --map-zeta must be > 0')
-    rows = []
-    for zeta in zetas:
-        for wn in wns:
-            kp, kd = wn * wn, 2.0 * zeta * wn
-            row: dict[str, Any] = {'wn': wn, 'zeta': zeta, 'kp': kp, 'kd': kd,
-                                   'd_exact_linear': computed_torque_margin(kp, kd)}
-            if args.sim:
-                sim = sim_margin('computed_torque', {'kp': [kp, kp], 'kd': [kd, kd],
-                                                      'reference_time': 'stamp'},
-                                  d_guess=row['d_exact_linear'], duration=args.duration,
-                                  rate=args.rate, d_max=args.d_max, tol=args.tol, gains=None)
-                row['d_sim'] = sim['d_sim']
-            rows.append(row)
-    return rows
+    return margin_map(wns, zetas, sim=args.sim, duration=args.duration, rate=args.rate,
+                      d_max=args.d_max, tol=args.tol)
 
 
 _COMMANDS = {'max-delay': _max_delay, 'synth': _synth}

@@ -23,7 +23,8 @@ from delay_controller.errors import ControllerError
 from delay_tools.errors import ArgumentProblem, DelayToolsError
 
 __all__ = ['SIM_BOUND', 'SIM_DURATION', 'SIM_GROWTH', 'SIM_SETTLED', 'SIM_TOL', 'SIM_WINDOW',
-           'frozen_margin', 'linear_matrices', 'sim_margin', 'simulate_tracks', 'tracks']
+           'frozen_margin', 'gains_file_params', 'linear_matrices', 'margin_map',
+           'nonminimal_variant', 'sim_margin', 'simulate_tracks', 'tracks']
 
 #: Stability criterion of the nonlinear margin (``margin --sim``): over a run of
 #: ``SIM_DURATION`` s, max |q - q_r| over the last ``SIM_WINDOW`` s is below ``SIM_BOUND`` rad and
@@ -164,7 +165,7 @@ def linear_matrices(controller: str, params: dict[str, Any], gains: str | None
             if 'K' not in gf.matrices:
                 raise ArgumentProblem(f'{gains}: no matrix K')
             K_value = np.asarray(gf.matrices['K'])
-            variant = 'planar' if K_value.shape[0] == 6 else '3d'
+            variant = nonminimal_variant(K_value)
             certified = gf.delay if gf.certificate.get('ok') else None
             if nonminimal:
                 info['d_lmi_certified'] = certified
@@ -206,3 +207,52 @@ def frozen_margin(K: np.ndarray, *, samples: int = 16, tol: float = 1e-3) -> dic
                                         cap=5.0, tol=tol, floor=tol)
     return {'d_frozen_linear': lo, 'd_frozen_unstable': None if capped else hi,
             'samples': samples, 'tol': tol, 'seconds': time.perf_counter() - t0}
+
+
+def nonminimal_variant(K: np.ndarray) -> str:
+    """The model variant of a non-minimal gain K: 'planar' for 6 rows (m = 6), else '3d'."""
+    return 'planar' if np.asarray(K).shape[0] == 6 else '3d'
+
+
+def gains_file_params(controller: str, path: str) -> dict[str, Any]:
+    """The law parameters that run a gains file's K at any delay (for the ``--sim`` bisection).
+
+    The law refuses a gains file designed for another delay, so the file's K (and for
+    lmi_nonminimal its variant and inertia fill) is handed over as parameters instead.
+
+    Raises:
+        delay_controller.errors.GainsFileError: the file cannot be read for ``controller``.
+    """
+    from delay_controller.gains import read_gains
+    gf = read_gains(path, law=controller, model='arm2dof')
+    K_file = np.asarray(gf.matrices['K'])
+    taken: dict[str, Any] = {'K': K_file.tolist()}
+    if controller == 'lmi_nonminimal':
+        taken['variant'] = nonminimal_variant(K_file)
+        if 'inertia_fill' in gf.design:
+            taken['inertia_fill'] = str(gf.design['inertia_fill'])
+    return taken
+
+
+def margin_map(wns: list[float], zetas: list[float], *, sim: bool, duration: float, rate: float,
+               d_max: float, tol: float) -> list[dict[str, Any]]:
+    """Exact linear (and with ``sim`` nonlinear) margins (s) of computed torque over (wn, zeta).
+
+    kp = wn^2 (1/s^2), kd = 2 zeta wn (1/s) per joint; one row per (zeta, wn), zeta outer.
+    ``duration`` (s), ``rate`` (Hz), ``d_max`` and ``tol`` (s) are those of :func:`sim_margin`.
+    """
+    from delay_tools.dde.margin import computed_torque_margin
+    rows = []
+    for zeta in zetas:
+        for wn in wns:
+            kp, kd = wn * wn, 2.0 * zeta * wn
+            row: dict[str, Any] = {'wn': wn, 'zeta': zeta, 'kp': kp, 'kd': kd,
+                                   'd_exact_linear': computed_torque_margin(kp, kd)}
+            if sim:
+                res = sim_margin('computed_torque', {'kp': [kp, kp], 'kd': [kd, kd],
+                                                     'reference_time': 'stamp'},
+                                 d_guess=row['d_exact_linear'], duration=duration, rate=rate,
+                                 d_max=d_max, tol=tol, gains=None)
+                row['d_sim'] = res['d_sim']
+            rows.append(row)
+    return rows
