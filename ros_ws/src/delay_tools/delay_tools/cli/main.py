@@ -211,12 +211,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.out is None:
             args.out = f'runs/reproduce_{args.paper}'
         if args.paper == 'bahrami':
-            from delay_tools.papers.bahrami import reproduce_main as bahrami_reproduce
+            from delay_tools.cli.reproduce import reproduce_bahrami as bahrami_reproduce
             return bahrami_reproduce(args)
-        from delay_tools.papers.gomez import reproduce_main
+        from delay_tools.cli.reproduce import reproduce_gomez as reproduce_main
         return reproduce_main(args)
     if args.command == 'experiment':
-        from delay_tools.papers.gomez_experiment import experiment_main
+        from delay_tools.cli.reproduce import experiment_gomez as experiment_main
         return experiment_main(args)
     if args.command == 'recover':
         from delay_tools.bags.recover import recover_main

@@ -9,7 +9,6 @@ certified K of the repaired set, and the model-based predictor; Figs. 1-3-style 
 
 from __future__ import annotations
 
-import json
 import math
 import sys
 from pathlib import Path
@@ -293,26 +292,3 @@ def format_table(res: dict[str, Any]) -> str:
             if 'tracks' in row:
                 lines.append(f"{name}: tracks = {row['tracks']} (ROS graph, the d_sim criterion)")
     return '\n'.join(lines)
-
-
-def reproduce_main(args: Any) -> int:
-    """CLI entry (see the module docstring)."""
-    from delay_tools.errors import DelayToolsError
-    out_dir = Path(args.out)
-    try:
-        res = analytic_results(out_dir)
-        res['corrected'] = corrected_results(out_dir)
-        if not args.no_experiment:
-            res['experiment'] = experiment(out_dir, res['repaired_set']['gains_file'],
-                                           overwrite=args.overwrite,
-                                           corrected=res.get('corrected'))
-    except (DelayToolsError, ValueError) as exc:
-        print(f'reproduce: {exc}', file=sys.stderr)
-        return 1
-    if args.json:
-        print(json.dumps(res, sort_keys=True, default=lambda o: None if o is None else float(o)))
-    else:
-        print(format_table(res))
-        for path in res.get('experiment', {}).get('figures', []):
-            print(f'figure: {path}')
-    return 0

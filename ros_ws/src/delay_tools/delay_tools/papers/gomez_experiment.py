@@ -11,7 +11,6 @@ computed from the bags: tracking error from the ground truth (/joint_states/true
 
 from __future__ import annotations
 
-import json
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -221,21 +220,3 @@ def format_experiment(result: dict[str, Any]) -> str:
                      f"{row['feedback_voltage_rms_ratio_quiet']:.2f}x")
     lines.append('(tracking errors in rad from the exact state; voltages in V)')
     return '\n'.join(lines)
-
-
-def experiment_main(args: Any) -> int:
-    """``python -m delay_tools experiment gomez``."""
-    from delay_tools.errors import DelayToolsError
-    try:
-        result = run_experiment(Path(args.out), duration=args.duration, delay=args.delay,
-                                through_ros=not args.offline, overwrite=args.overwrite)
-    except (DelayToolsError, ValueError) as exc:
-        print(f'experiment: {exc}', file=sys.stderr)
-        return 1
-    if args.json:
-        print(json.dumps(result, sort_keys=True))
-    else:
-        print(format_experiment(result))
-        for path in result.get('figures', []):
-            print(f'figure: {path}')
-    return 0
