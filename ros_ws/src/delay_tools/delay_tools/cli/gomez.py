@@ -12,7 +12,8 @@ k1, k2 per joint, sigma = 0.2 1/s, h = 0.1 s):
 
 Every sub-subcommand parses its options, calls one ``*_result`` function of
 :mod:`delay_tools.design.gomez` (a JSON-ready dict, numbers in SI units, listed under ``units``;
-``reproduce gomez`` calls the same functions) and prints it. ``--json`` prints exactly one JSON object on stdout; messages go to stderr.
+``reproduce gomez`` calls the same functions) and prints it. ``--json`` prints exactly one
+JSON object on stdout; messages go to stderr.
 
 Exit codes: 0 done (``check``: the (P, r) satisfies (9)); 1 the certificate asked for does not
 exist (``check``: (P, r) violates (9); ``solve``/``tune``/``mu``: (9) infeasible; ``max-h``:

@@ -4,8 +4,9 @@
     python -m delay_tools lmi synth --formulation jensen --d D [--gains-out F] --json
     python -m delay_tools design spectral --d D [--samples N] [--gains-out F] --json
 
-``jensen``: the polytopic Jensen/descriptor LMI of ``jensen_lmi`` on the error dynamics
-linearised along q_r (``tracking_linearization``); the paper's beta/delta/h options do not enter.
+``jensen``: the polytopic Jensen/descriptor LMI of :mod:`delay_tools.lmi.jensen` on the error
+dynamics linearised along q_r (:mod:`delay_tools.design.linearization`); the paper's
+beta/delta/h options do not enter.
 ``design spectral``: per-joint PD gains minimising the worst frozen-time spectral abscissa at d.
 Both write gains files for ``joint_feedforward`` (matrix K, shape (2, 4), u = K e_q).
 """

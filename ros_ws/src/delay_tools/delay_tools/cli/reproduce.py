@@ -77,7 +77,7 @@ def reproduce_gomez(args: Any) -> int:
 
 
 def experiment_gomez(args: Any) -> int:
-    """``python -m delay_tools experiment gomez`` (see :mod:`delay_tools.papers.gomez_experiment`)."""
+    """``python -m delay_tools experiment gomez`` (:mod:`delay_tools.papers.gomez_experiment`)."""
     from delay_tools.papers.gomez_experiment import format_experiment, run_experiment
     try:
         result = run_experiment(Path(args.out), duration=args.duration, delay=args.delay,

@@ -64,8 +64,8 @@ def bracket_and_bisect(ok: Callable[[float], bool], *, start: float, cap: float,
     return lo, hi, False
 
 
-def sign_changes(f: Callable[[float], float], grid: ArrayLike, values: Sequence[float] | None = None,
-                 *, xtol: float, rtol: float = BRENT_RTOL,
+def sign_changes(f: Callable[[float], float], grid: ArrayLike,
+                 values: Sequence[float] | None = None, *, xtol: float, rtol: float = BRENT_RTOL,
                  first: bool = False) -> list[tuple[float, bool]]:
     """Where ``f`` changes between ``< 0`` and ``>= 0`` along ``grid``, refined by Brent's method.
 
@@ -107,7 +107,7 @@ def sign_changes(f: Callable[[float], float], grid: ArrayLike, values: Sequence[
 def negative_intervals(f: Callable[[float], float], grid: ArrayLike,
                        values: Sequence[float] | None = None, *, xtol: float,
                        rtol: float = BRENT_RTOL) -> list[tuple[float, float]]:
-    """The x intervals of [grid[0], grid[-1]] where ``f < 0`` (ends refined by :func:`sign_changes`).
+    """The x intervals of [grid[0], grid[-1]] where ``f < 0`` (ends from :func:`sign_changes`).
 
     An interval still open at the end of the grid is closed at ``grid[-1]``. Arguments as in
     :func:`sign_changes`; returns (start, end) pairs in the unit of x.

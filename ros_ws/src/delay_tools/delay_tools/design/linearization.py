@@ -21,7 +21,8 @@ O(fd_step^2), about 1e-10 here).
 :func:`frozen_abscissa` is the worst spectral abscissa of the frozen-time systems
 (A0(t_i), B K, d) over the sample times (``delay_tools.dde.roots``); < 0 at every t_i is
 necessary for a K to work along the whole reference and (for a slowly varying A0) a heuristic
-for sufficiency - not a proof for the time-varying system; the LMI of ``jensen_lmi`` is.
+for sufficiency - not a proof for the time-varying system; the LMI of
+:mod:`delay_tools.lmi.jensen` is.
 :func:`delay_tools.design.spectral.spectral_design` minimises it over diagonal PD gains.
 """
 
@@ -29,7 +30,7 @@ from __future__ import annotations
 
 import math
 import time
-from typing import Callable, Sequence
+from typing import Callable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray

@@ -17,7 +17,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import minimize
 
-from delay_tools.design.linearization import frozen_abscissa, open_loop_growth, pd_gain, stack_vertices
+from delay_tools.design.linearization import (frozen_abscissa, open_loop_growth, pd_gain,
+                                              stack_vertices)
 from delay_tools.errors import DesignError
 
 __all__ = ['SpectralDesign', 'spectral_design']
@@ -33,7 +34,7 @@ class SpectralDesign:
     kp: FloatArray            #: per-joint position gains, 1/s^2, shape (n,)
     kd: FloatArray            #: per-joint velocity gains, 1/s, shape (n,)
     K: FloatArray             #: [-diag(kp), -diag(kd)], shape (n, 2n)
-    worst_abscissa: float     #: frozen_abscissa at the optimum, 1/s (< 0: every frozen system decays)
+    worst_abscissa: float     #: frozen_abscissa at the optimum, 1/s (< 0: every frozen one decays)
     open_loop_growth: float   #: open_loop_growth of the samples, 1/s
     evaluations: int          #: objective evaluations
     seconds: float            #: wall time

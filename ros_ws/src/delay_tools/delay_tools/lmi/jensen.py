@@ -3,12 +3,13 @@
 Why a corrected LMI
 -------------------
 The paper's LMIs (9)-(13) are infeasible at its printed parameters for every d > 0
-(``bahrami_lmi``, necessary condition N2: h <= 1 lets dB = M F N cancel the feedback), and with
+(:mod:`delay_tools.lmi.bahrami`, necessary condition N2: h <= 1 lets dB = M F N cancel the
+feedback), and with
 repaired parameters they certify a K that does not track the nonlinear arm even at d = 0: the
 undelayed error terms (gravity and inertia "stiffness" around the moving reference, the w(t) of
 (17)) are bounded there by beta2 ||eta||, a bound the certificate never checks against the arm.
 Here those terms are not bounded away but modelled: along the reference the error of the law
-``joint_feedforward`` obeys exactly, to first order (``tracking_linearization``)::
+``joint_feedforward`` obeys exactly, to first order (:mod:`delay_tools.design.linearization`)::
 
     e'(t) = A0(t) e(t) + B K e(t - d),   A0(t) in co{A0(t_1), ..., A0(t_N)}  (sampled polytope)
 

@@ -24,7 +24,7 @@ REPAIRED = {'beta1': 1.7, 'beta2': 0.01, 'delta1': 1.0, 'delta2': 1.0, 'h': 10.0
 RATE_HZ = 200.0     # the d = 0.43 s runs (the predictor integrates 86 steps per tick)
 DURATION = 10.0
 SPOT_CHECK = (0.155, 0.175)   #: s: just inside / outside the simulated d_sim = 0.160 s
-#: The corrected LMI (jensen_lmi): samples of A0(t) per period and the delay its K is made for
+#: The corrected LMI (delay_tools.lmi.jensen): samples of A0(t) per period and the delay its K is made for
 #: (a round value just below its d_max = 0.153 s, so the certificate also holds between samples).
 JENSEN_SAMPLES = 12
 JENSEN_DESIGN_D = 0.15
