@@ -1,4 +1,4 @@
-"""Tests of delay_controller.nonminimal_law: law (7)-(8) of Bahrami & Namvar and the predictor."""
+"""Tests of delay_controller.laws.lmi_nonminimal and laws.predictor: law (7)-(8) of Bahrami & Namvar."""
 
 from __future__ import annotations
 

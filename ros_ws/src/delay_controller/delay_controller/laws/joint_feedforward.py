@@ -6,7 +6,7 @@
 Since J^T(q_r) D vdot_r = M(q_r) qdd_r + C(q_r, qd_r) qd_r and J^T(q_r) g_c = g(q_r), this is law
 (7) with its feedback written on the joint error instead of the non-minimal one: feedforward at
 the (undelayed, known) reference, delayed feedback only.  Linearised along the reference it is
-exactly x~' = A0(t) x~ + B K x~(t - d) (B = [0; I]; delay_tools.design.linearization), the
+exactly x~' = A0(t) x~ + B K x~(t - d) (B = [0; I]; delay_tools.dde.linearization), the
 model the corrected LMI (delay_tools.lmi.jensen) and the spectral design certify; their gains
 files are written for this law.
 """

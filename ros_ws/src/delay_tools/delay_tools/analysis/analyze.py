@@ -18,7 +18,6 @@ This module is the entry: :func:`analyze` and :func:`analyze_bag` put the pieces
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -38,6 +37,7 @@ from delay_tools.analysis.metrics import (
     stability_verdict,
 )
 from delay_tools.bags.signals import RunSignals, load_signals
+from delay_tools.jsonable import jsonable
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Sequence
@@ -185,17 +185,8 @@ def analyze_bag(path: str | Path, *, windows: Sequence[Window] = (),
 
 
 def json_ready(value: Any) -> Any:
-    """``value`` with numpy scalars/arrays made plain and NaN/inf replaced by ``None``."""
-    if isinstance(value, dict):
-        return {str(k): json_ready(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [json_ready(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return json_ready(value.tolist())
-    if isinstance(value, (np.bool_, bool)):
-        return bool(value)
-    if isinstance(value, (np.integer, int)):
-        return int(value)
-    if isinstance(value, (np.floating, float)):
-        return float(value) if math.isfinite(float(value)) else None
-    return value
+    """``value`` with numpy scalars/arrays made plain and NaN/inf replaced by ``None``.
+
+    The package's one JSON-cleaning function is :func:`delay_tools.jsonable.jsonable`.
+    """
+    return jsonable(value)

@@ -16,9 +16,9 @@ Two independent methods:
   the crossing delays d = ((-arg z) mod 2 pi) / w (+ 2 pi n / w); the margin is the smallest one,
   refined by a secant iteration on Re s(d) of the Newton-tracked root.
 * ``'spectral'``: Chebyshev collocation of the infinitesimal generator (Breda, Maset &
-  Vermiglio) gives the rightmost roots at any d, refined by Newton's method on
-  det T(s) (s <- s - 1 / tr(T(s)^-1 T'(s))); the margin is the first zero of the rightmost real
-  part, bracketed on a geometric grid of d and found by Brent's method.
+  Vermiglio) gives the rightmost roots at any d, refined by Newton's method (both from
+  :mod:`delay_tools.dde.roots`); the margin is the first zero of the rightmost real part,
+  bracketed on a geometric grid of d and found by Brent's method.
 
 For the computed-torque loop per joint, e'' = -kd e'(t-d) - kp e(t-d), the margin has a closed
 form (:func:`computed_torque_margin`): w^2 = (kd^2 + sqrt(kd^4 + 4 kp^2)) / 2 and
@@ -34,7 +34,10 @@ from typing import Literal
 import numpy as np
 import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
-from scipy.optimize import brentq
+
+from delay_tools.dde.roots import collocation_matrix, refine_root
+from delay_tools.dde.search import sign_changes
+from delay_tools.errors import DdeError
 
 FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
@@ -46,64 +49,33 @@ def _pair(A: ArrayLike, A1: ArrayLike) -> tuple[FloatArray, FloatArray]:
     A0 = np.asarray(A, dtype=np.float64)
     A1m = np.asarray(A1, dtype=np.float64)
     if A0.ndim != 2 or A0.shape[0] != A0.shape[1] or A0.shape[0] == 0:
-        raise ValueError(f'A must be a non-empty square matrix, got shape {A0.shape}')
+        raise DdeError(f'A must be a non-empty square matrix, got shape {A0.shape}')
     if A1m.shape != A0.shape:
-        raise ValueError(f'BK must have the shape of A {A0.shape}, got {A1m.shape}')
+        raise DdeError(f'BK must have the shape of A {A0.shape}, got {A1m.shape}')
     if not (np.all(np.isfinite(A0)) and np.all(np.isfinite(A1m))):
-        raise ValueError('A and BK must be finite')
+        raise DdeError('A and BK must be finite')
     return A0, A1m
 
 
 def _check_d(d: float) -> float:
     d = float(d)
     if not (math.isfinite(d) and d >= 0.0):
-        raise ValueError(f'delay d must be a finite number >= 0 s, got {d}')
+        raise DdeError(f'delay d must be a finite number >= 0 s, got {d}')
     return d
-
-
-def _cheb(n: int) -> tuple[FloatArray, FloatArray]:
-    """Chebyshev points x_j = cos(pi j / n) (x_0 = 1) and differentiation matrix (Trefethen)."""
-    x = np.cos(np.pi * np.arange(n + 1) / n)
-    c = np.ones(n + 1)
-    c[0] = c[-1] = 2.0
-    c *= (-1.0) ** np.arange(n + 1)
-    dx = x[:, None] - x[None, :]
-    Dm = np.outer(c, 1.0 / c) / (dx + np.eye(n + 1))
-    Dm -= np.diag(Dm.sum(axis=1))
-    return x, Dm
-
-
-def _char(A0: FloatArray, A1: FloatArray, d: float, s: complex) -> tuple[ComplexArray, ComplexArray]:
-    k = A0.shape[0]
-    ez = np.exp(-s * d)
-    T = s * np.eye(k) - A0 - A1 * ez
-    dT = np.eye(k) + d * A1 * ez
-    return T, dT
 
 
 def newton_root(A: ArrayLike, BK: ArrayLike, d: float, s0: complex, *, tol: float = 1e-13,
                 max_iter: int = 50) -> tuple[complex, bool]:
-    """Refine a characteristic root near s0 by Newton's method on det T(s).
+    """Refine a characteristic root near s0 (1/s) of det(s I - A - BK exp(-s d)) = 0.
+
+    :func:`delay_tools.dde.roots.refine_root` on the one-delay system.
 
     Returns:
-        (root, converged).  Uses s <- s - 1 / tr(T(s)^-1 T'(s)), T(s) = sI - A - BK exp(-s d).
+        (root, converged); (s0, False) when the refinement fails.
     """
     A0, A1 = _pair(A, BK)
     d = _check_d(d)
-    s = complex(s0)
-    for _ in range(max_iter):
-        T, dT = _char(A0, A1, d, s)
-        try:
-            tr = complex(np.trace(np.linalg.solve(T, dT)))
-        except np.linalg.LinAlgError:
-            return s, True  # T singular: s is a root to working precision
-        if tr == 0:
-            return s, False
-        step = 1.0 / tr
-        s -= step
-        if abs(step) <= tol * max(1.0, abs(s)):
-            return s, True
-    return s, False
+    return refine_root(s0, A0, [(A1, d)], tol=tol, max_iter=max_iter)
 
 
 def characteristic_roots(A: ArrayLike, BK: ArrayLike, d: float, *, n: int = 32,
@@ -122,18 +94,12 @@ def characteristic_roots(A: ArrayLike, BK: ArrayLike, d: float, *, n: int = 32,
     """
     A0, A1 = _pair(A, BK)
     d = _check_d(d)
-    k = A0.shape[0]
     if d == 0.0:
         return np.array(sorted(np.linalg.eigvals(A0 + A1), key=lambda z: -z.real))
     if n < 2:
-        raise ValueError(f'n must be >= 2, got {n}')
-    _, Dn = _cheb(n)
-    # theta_j = d (x_j - 1) / 2 in [-d, 0]; d/dtheta = (2/d) d/dx.
-    G = np.kron((2.0 / d) * Dn, np.eye(k))
-    G[:k, :] = 0.0
-    G[:k, :k] = A0
-    G[:k, n * k:] = A1
-    approx = np.linalg.eigvals(G)
+        raise DdeError(f'n must be >= 2, got {n}')
+    G = collocation_matrix(A0, [(A1, d)], n)  # boundary row A0 phi(0) + A1 phi(-d)
+    approx = np.asarray(np.linalg.eigvals(G), dtype=np.complex128)
     approx = approx[np.argsort(-approx.real)][:max(count, 1)]
     if not refine:
         return approx
@@ -263,7 +229,7 @@ def exact_delay_margin(A: ArrayLike, BK: ArrayLike, *, method: Method = 'kroneck
     """
     A0, A1 = _pair(A, BK)
     if method not in ('kronecker', 'spectral'):
-        raise ValueError(f"method must be 'kronecker' or 'spectral', got {method!r}")
+        raise DdeError(f"method must be 'kronecker' or 'spectral', got {method!r}")
     if not _hurwitz(A0, A1):
         return 0.0
     blocks = decoupled_blocks(A0, A1)
@@ -285,20 +251,18 @@ def exact_delay_margin(A: ArrayLike, BK: ArrayLike, *, method: Method = 'kroneck
         def f(dd: float) -> float:
             return float(characteristic_roots(A0, A1, dd, n=n, count=4)[0].real)
 
-        prev = 1e-3 * float(grid[0])   # below the grid: A + BK Hurwitz makes this stable
-        for dd in grid:
-            if f(float(dd)) >= 0.0:
-                return float(brentq(f, prev, float(dd), xtol=1e-14, rtol=1e-13))
-            prev = float(dd)
-        return math.inf
-    raise ValueError(f"method must be 'kronecker' or 'spectral', got {method!r}")
+        # below the grid, 1e-3 grid[0] is stable (A + BK Hurwitz): the first change is into >= 0
+        first = sign_changes(f, np.concatenate(([1e-3 * float(grid[0])], grid)), xtol=1e-14,
+                             rtol=1e-13, first=True)
+        return first[0][0] if first else math.inf
+    raise DdeError(f"method must be 'kronecker' or 'spectral', got {method!r}")
 
 
 def computed_torque_margin(kp: float, kd: float) -> float:
     """Closed-form delay margin (s) of e'' = -kd e'(t-d) - kp e(t-d) (kp, kd > 0)."""
     kp, kd = float(kp), float(kd)
     if not (kp > 0 and kd > 0 and math.isfinite(kp) and math.isfinite(kd)):
-        raise ValueError(f'kp and kd must be finite and > 0, got {kp}, {kd}')
+        raise DdeError(f'kp and kd must be finite and > 0, got {kp}, {kd}')
     w = math.sqrt((kd * kd + math.sqrt(kd ** 4 + 4.0 * kp * kp)) / 2.0)
     return math.atan2(kd * w, kp) / w
 
@@ -312,7 +276,7 @@ def computed_torque_matrices(kp: ArrayLike, kd: ArrayLike) -> tuple[FloatArray, 
     kp_arr = np.atleast_1d(np.asarray(kp, dtype=np.float64))
     kd_arr = np.atleast_1d(np.asarray(kd, dtype=np.float64))
     if kp_arr.ndim != 1 or kp_arr.shape != kd_arr.shape:
-        raise ValueError(f'kp and kd must be vectors of one length, got {kp_arr.shape}, {kd_arr.shape}')
+        raise DdeError(f'kp and kd must be vectors of one length, got {kp_arr.shape}, {kd_arr.shape}')
     nj = kp_arr.size
     A = np.zeros((2 * nj, 2 * nj))
     A[:nj, nj:] = np.eye(nj)

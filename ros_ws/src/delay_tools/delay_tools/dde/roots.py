@@ -27,9 +27,9 @@ from typing import Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.optimize import brentq
 
-from delay_tools.errors import DelayToolsError
+from delay_tools.dde.search import negative_intervals
+from delay_tools.errors import DdeError
 
 FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
@@ -39,10 +39,6 @@ _Terms = list[tuple[FloatArray, float]]
 
 N_MIN = 24
 N_MAX = 400
-
-
-class DdeError(DelayToolsError, ValueError):
-    """A DDE argument has a bad value or shape (the message names it). Candidate for errors.py."""
 
 
 def _system(A0: ArrayLike, delays: Sequence[DelayTerm]) -> tuple[FloatArray, _Terms]:
@@ -205,6 +201,25 @@ def _newton_iter(s0: complex, a0: FloatArray, terms: _Terms, tol: float,
         if abs(step[n]) <= tol * (1.0 + abs(s)):
             break
     return (s, True) if _is_root(s, a0, terms) else (s0, False)
+
+
+def refine_root(s0: complex, A0: ArrayLike, delays: Sequence[DelayTerm], *, tol: float = 1e-13,
+                max_iter: int = 30) -> tuple[complex, bool]:
+    """Newton refinement of a characteristic root near ``s0`` (1/s): the package's one.
+
+    Newton's method on the bordered system [Delta(s) v = 0, c^H v = 1] (c, v start as the
+    smallest right singular vector of Delta(s0)); stops when the step in s is below
+    ``tol`` (1 + |s|) or after ``max_iter`` iterations.
+
+    Returns:
+        (root, True) when the smallest singular value of Delta(root) is ~0 (relative 1e-9),
+        else (s0, False).
+
+    Raises:
+        DdeError: bad system.
+    """
+    a0, terms = _system(A0, delays)
+    return _newton(complex(s0), a0, terms, float(tol), int(max_iter))
 
 
 def _dedupe(roots: list[complex], tol: float) -> list[complex]:
@@ -400,24 +415,7 @@ def stability_h_range(
 
     grid = np.linspace(0.0, float(h_max), int(n_scan) + 1)
     vals = np.array([g(float(h)) for h in grid])
-    intervals: list[tuple[float, float]] = []
-    start: float | None = 0.0 if vals[0] < 0 else None
-    for i in range(1, grid.size):
-        lo, hi = float(grid[i - 1]), float(grid[i])
-        if (vals[i - 1] < 0) != (vals[i] < 0):
-            if vals[i] == 0.0:
-                cross = hi
-            elif vals[i - 1] == 0.0:
-                cross = lo
-            else:
-                cross = float(brentq(g, lo, hi, xtol=tol))
-            if vals[i] < 0:
-                start = cross
-            elif start is not None:
-                intervals.append((start, cross))
-                start = None
-    if start is not None:
-        intervals.append((start, float(h_max)))
+    intervals = negative_intervals(g, grid, vals, xtol=tol)
     return HRange(tuple(intervals), float(sigma), float(h_max), float(h_max) / int(n_scan),
                   grid, vals - sigma)
 

@@ -3,12 +3,13 @@
 Why a corrected LMI
 -------------------
 The paper's LMIs (9)-(13) are infeasible at its printed parameters for every d > 0
-(``bahrami_lmi``, necessary condition N2: h <= 1 lets dB = M F N cancel the feedback), and with
+(:mod:`delay_tools.lmi.bahrami`, necessary condition N2: h <= 1 lets dB = M F N cancel the
+feedback), and with
 repaired parameters they certify a K that does not track the nonlinear arm even at d = 0: the
 undelayed error terms (gravity and inertia "stiffness" around the moving reference, the w(t) of
 (17)) are bounded there by beta2 ||eta||, a bound the certificate never checks against the arm.
 Here those terms are not bounded away but modelled: along the reference the error of the law
-``joint_feedforward`` obeys exactly, to first order (``tracking_linearization``)::
+``joint_feedforward`` obeys exactly, to first order (:mod:`delay_tools.dde.linearization`)::
 
     e'(t) = A0(t) e(t) + B K e(t - d),   A0(t) in co{A0(t_1), ..., A0(t_N)}  (sampled polytope)
 
@@ -47,14 +48,14 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any, Callable, Sequence
+from typing import Any, Sequence
 
 import cvxpy as cp
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from delay_tools.errors import LmiError
-from delay_tools.design.linearization import input_matrix
+from delay_tools.dde.linearization import DENSE_FACTOR, bahrami_vertices, frozen_abscissa, input_matrix
+from delay_tools.errors import JensenLmiError, LmiError
 
 FloatArray = NDArray[np.float64]
 
@@ -62,10 +63,6 @@ FloatArray = NDArray[np.float64]
 DEFAULT_EPS_GRID: tuple[float, ...] = (0.3, 0.1, 1.0, 3.0, 0.03)
 #: Feasible iff the optimal margin t* exceeds this.
 DEFAULT_EPS_MARGIN = 1e-7
-
-
-class JensenLmiError(ValueError):
-    """Bad arguments to the Jensen LMI tools."""
 
 
 def _check_d(d: float) -> float:
@@ -190,10 +187,10 @@ class JensenLmi:
         for eps in eps_grid:
             status, margin, values = self._solve_once(d, eps)
             last_status = status
-            certified = False
+            certified: bool = False
             if margin is not None and values is not None:
                 cand = JensenResult(d, False, status, margin, float(eps), None, values)
-                certified = margin > self.eps_margin and certificate(cand, self.A0s)['ok']
+                certified = bool(margin > self.eps_margin and certificate(cand, self.A0s)['ok'])
                 if certified and (best is None or margin > (best.margin or -math.inf)):
                     best = cand
                 elif not certified and (fallback is None or
@@ -256,7 +253,7 @@ class JensenMaxDelay:
 def max_delay(lmi: JensenLmi, *, start: float = 0.1, cap: float = 5.0, tol: float = 1e-3,
               eps_grid: Sequence[float] = DEFAULT_EPS_GRID) -> JensenMaxDelay:
     """Largest d (to ``tol`` s) with the LMI feasible: bracket from ``start`` then bisect."""
-    from delay_tools.lmi.gomez import bracket_and_bisect
+    from delay_tools.dde.search import bracket_and_bisect
     if not (math.isfinite(tol) and tol > 0):
         raise JensenLmiError(f'tol must be finite and > 0, got {tol}')
     t0 = time.perf_counter()
@@ -277,12 +274,17 @@ def max_delay(lmi: JensenLmi, *, start: float = 0.1, cap: float = 5.0, tol: floa
                           time.perf_counter() - t0, capped)
 
 
-def bahrami_vertices(samples: int, *, params: Any = None,
-                     reference: Callable | None = None) -> FloatArray:
-    """A0(t_i) of the Sec. VI arm along q_r = [sin t, cos 2t] at ``samples`` times per period."""
-    from delay_controller.references import bahrami_reference
-    from delay_plant import arm2dof
+def jensen_checks(res: JensenResult, vertices: ArrayLike, samples: int) -> dict[str, Any]:
+    """The numpy rechecks of a feasible Jensen solve: the LMIs at its vertices and on a
+    ``DENSE_FACTOR`` x denser grid, and the frozen spectral abscissa (1/s) of its K on that grid.
 
-    from delay_tools.design.linearization import error_dynamics_matrices, sample_times
-    return error_dynamics_matrices(params or arm2dof.Arm2DofParams(),
-                                   reference or bahrami_reference, sample_times(samples))
+    Args:
+        res: a feasible :class:`JensenResult`; vertices: its polytope, shape (N, 4, 4);
+        samples: the samples per period that polytope was built from.
+    """
+    if res.K is None:
+        raise JensenLmiError('jensen_checks needs a feasible solve (its K is None)')
+    dense_vertices = bahrami_vertices(DENSE_FACTOR * samples)
+    return {'certificate': certificate(res, vertices),
+            'certificate_dense': certificate(res, dense_vertices),
+            'frozen_abscissa_dense': frozen_abscissa(dense_vertices, res.K, res.d)}

@@ -9,7 +9,6 @@ certified K of the repaired set, and the model-based predictor; Figs. 1-3-style 
 
 from __future__ import annotations
 
-import json
 import math
 import sys
 from pathlib import Path
@@ -19,13 +18,10 @@ import numpy as np
 
 PAPER = {'d_ana': 0.43, 'd_sim': 0.51, 'standard_limit': 0.15, 'fig3_delay': 0.1,
          'fig1_delay': 0.43}
-#: A parameter set for which the LMIs are feasible (found by the feasibility map): only beta2,
-#: h and the deltas changed. h = 10 makes the uncertainty bound |F| <= 1 hold only locally.
-REPAIRED = {'beta1': 1.7, 'beta2': 0.01, 'delta1': 1.0, 'delta2': 1.0, 'h': 10.0}
 RATE_HZ = 200.0     # the d = 0.43 s runs (the predictor integrates 86 steps per tick)
 DURATION = 10.0
 SPOT_CHECK = (0.155, 0.175)   #: s: just inside / outside the simulated d_sim = 0.160 s
-#: The corrected LMI (jensen_lmi): samples of A0(t) per period and the delay its K is made for
+#: The corrected LMI (delay_tools.lmi.jensen): samples of A0(t) per period and the delay its K is made for
 #: (a round value just below its d_max = 0.153 s, so the certificate also holds between samples).
 JENSEN_SAMPLES = 12
 JENSEN_DESIGN_D = 0.15
@@ -38,10 +34,9 @@ def analytic_results(out_dir: Path) -> dict[str, Any]:
     """Everything that needs no ROS graph (gains file of the repaired set written to out_dir)."""
     from delay_controller.gains import write_gains
     from delay_plant.arm2dof import JOINT_NAMES
-
-    from delay_tools.cli.bahrami import _linear_matrices, _sim_margin
-    from delay_tools.lmi.bahrami import max_delay, max_margin, necessary_conditions, synthesize
     from delay_tools.dde.margin import computed_torque_margin, exact_delay_margin
+    from delay_tools.design.margins import linear_matrices, sim_margin
+    from delay_tools.lmi.bahrami import REPAIRED, max_delay, max_margin, necessary_conditions, synthesize
 
     printed = max_delay('planar')
     margin = max_margin(PAPER['d_ana'], 'planar')
@@ -58,14 +53,14 @@ def analytic_results(out_dir: Path) -> dict[str, Any]:
     sweep = out_dir / 'lmi_repaired_any_delay.yaml'
     write_gains(sweep, model='arm2dof', joint_names=JOINT_NAMES, measurement_delay=None,
                 overwrite=True, **fields)
-    A, BK, _ = _linear_matrices('lmi_nonminimal', {}, str(gains))
+    A, BK, _ = linear_matrices('lmi_nonminimal', {}, str(gains))
     lmi_exact = exact_delay_margin(A, BK)
-    lmi_sim = _sim_margin('lmi_nonminimal', {}, d_guess=PAPER['d_ana'], duration=DURATION,
-                          rate=RATE_HZ, d_max=2.0, tol=5e-3, gains=str(sweep))
+    lmi_sim = sim_margin('lmi_nonminimal', {}, d_guess=PAPER['d_ana'], duration=DURATION,
+                         rate=RATE_HZ, d_max=2.0, tol=5e-3, gains=str(sweep))
     ct = {'kp': [16.0, 16.0], 'kd': [8.0, 8.0], 'reference_time': 'stamp'}
     ct_exact = computed_torque_margin(16.0, 8.0)
-    ct_sim = _sim_margin('computed_torque', ct, d_guess=0.15, duration=DURATION, rate=500.0,
-                         d_max=1.0, tol=5e-3, gains=None)
+    ct_sim = sim_margin('computed_torque', ct, d_guess=0.15, duration=DURATION, rate=500.0,
+                        d_max=1.0, tol=5e-3, gains=None)
     return {
         'paper': PAPER,
         'printed_set': {
@@ -89,13 +84,14 @@ def corrected_results(out_dir: Path) -> dict[str, Any]:
     """The corrected designs for law joint_feedforward: the Jensen LMI (d_max, a K at 0.15 s and
     its linear, frozen and nonlinear margins; infeasible at 0.43 s) and the spectral design at
     0.43 s (does any per-joint PD make every frozen linearisation decay?)."""
-    from delay_tools.cli.bahrami import _frozen_margin, _linear_matrices, _sim_margin, tracks
+    from delay_tools.dde.linearization import bahrami_vertices, open_loop_growth
     from delay_tools.dde.margin import exact_delay_margin
-    from delay_tools.cli.jensen import jensen_checks, write_jensen_gains
-    from delay_tools.lmi.jensen import JensenLmi, bahrami_vertices, max_delay
+    from delay_tools.design.gains import write_jensen_gains
+    from delay_tools.design.margins import frozen_margin, linear_matrices, sim_margin, tracks
+    from delay_tools.design.spectral import spectral_design
+    from delay_tools.lmi.jensen import JensenLmi, jensen_checks, max_delay
     from delay_tools.loop.scenario import Scenario
     from delay_tools.loop.simulator import simulate
-    from delay_tools.design.linearization import open_loop_growth, spectral_design
 
     vertices = bahrami_vertices(JENSEN_SAMPLES)
     lmi = JensenLmi(vertices)
@@ -114,13 +110,13 @@ def corrected_results(out_dir: Path) -> dict[str, Any]:
         gains = out_dir / f'jensen_d{JENSEN_DESIGN_D:g}.yaml'
         write_jensen_gains(str(gains), design, JENSEN_SAMPLES, checks, solver='CLARABEL',
                            overwrite=True)
-        A, BK, _ = _linear_matrices('joint_feedforward', {'K': K.tolist()}, None)
-        sim = _sim_margin('joint_feedforward', {'K': K.tolist()}, d_guess=JENSEN_DESIGN_D,
-                          duration=DURATION, rate=RATE_HZ, d_max=1.0, tol=5e-3, gains=None)
+        A, BK, _ = linear_matrices('joint_feedforward', {'K': K.tolist()}, None)
+        sim = sim_margin('joint_feedforward', {'K': K.tolist()}, d_guess=JENSEN_DESIGN_D,
+                         duration=DURATION, rate=RATE_HZ, d_max=1.0, tol=5e-3, gains=None)
         jensen.update(K=K.tolist(), gains_file=str(gains),
                       certificate_dense_ok=checks['certificate_dense']['ok'],
                       d_exact_linear_of_K=exact_delay_margin(A, BK),
-                      d_frozen_linear_of_K=_frozen_margin(K)['d_frozen_linear'],
+                      d_frozen_linear_of_K=frozen_margin(K)['d_frozen_linear'],
                       d_sim_of_K=sim.get('d_sim'))
     spec = spectral_design(bahrami_vertices(SPECTRAL_SAMPLES), PAPER['d_ana'],
                            max_iter=SPECTRAL_ITER)
@@ -136,10 +132,10 @@ def corrected_results(out_dir: Path) -> dict[str, Any]:
 
 
 def _run(name: str, scenario: Any, out_dir: Path, overwrite: bool) -> dict[str, Any]:
+    from delay_tools.analysis.summary import summarize
+    from delay_tools.bags.signals import load_signals
     from delay_tools.errors import DelayToolsError
     from delay_tools.launch.launcher import launch
-    from delay_tools.bags.signals import load_signals
-    from delay_tools.analysis.summary import summarize
     bag = out_dir / name
     print(f'reproduce: {name} through the ROS graph -> {bag}', file=sys.stderr)
     result = launch(scenario, bag, overwrite=overwrite)
@@ -155,8 +151,7 @@ def experiment(out_dir: Path, gains: str, *, overwrite: bool,
                corrected: dict[str, Any] | None = None) -> dict[str, Any]:
     """The ROS graph runs and the figures (``corrected``: :func:`corrected_results`, adds the
     Jensen K at its design delay and the spectral K at 0.43 s, both law joint_feedforward)."""
-    from delay_tools.loop.scenario import default_scenario
-    from delay_tools.loop.scenario import Scenario
+    from delay_tools.loop.scenario import Scenario, default_scenario
     runs = {
         'fig3_computed_torque_d0.1': default_scenario(),
         'computed_torque_d0.43': Scenario(delay=0.43, rate_hz=RATE_HZ, duration=DURATION),
@@ -181,7 +176,7 @@ def experiment(out_dir: Path, gains: str, *, overwrite: bool,
             delay=PAPER['d_ana'], rate_hz=RATE_HZ, duration=DURATION,
             controller='joint_feedforward', controller_params={'K': spectral['K']})
     results = {name: _run(name, scenario, out_dir, overwrite) for name, scenario in runs.items()}
-    from delay_tools.cli.bahrami import tracks
+    from delay_tools.design.margins import tracks
     for name in results:
         if name.startswith(('spot_check', 'jensen', 'spectral')):
             states, reference = results[name]['series']
@@ -210,13 +205,14 @@ def plot_figures(results: dict[str, Any], out_dir: Path) -> list[Path]:
     def positions(names: list[str], title: str, path: Path) -> None:
         fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
         for j, ax in enumerate(axes):
-            ref = None
+            ref: tuple[Any, Any] | None = None
             for name in names:
                 states, reference = results[name]['series']
                 t = states.stamp_ns * 1e-9
                 ax.plot(t, np.clip(states.position[:, j], -3, 3), lw=1, label=name)
                 ref = (reference.stamp_ns * 1e-9, reference.position[:, j])
-            ax.plot(*ref, 'k--', lw=1, label='$q_r$')
+            if ref is not None:
+                ax.plot(*ref, 'k--', lw=1, label='$q_r$')
             ax.set_ylabel(f'q{j + 1} [rad]')
             ax.grid(alpha=0.3)
             ax.legend(fontsize=7, loc='upper right')
@@ -256,7 +252,7 @@ def format_table(res: dict[str, Any]) -> str:
         'Bahrami & Namvar, Sec. VI: paper vs project',
         f"d_ana, LMIs at the printed set        paper 0.43 s   project {f(p['d_ana'])} "
         f"(max-margin t* at 0.43 s = {p['max_margin_at_0.43']:.4f} < 0)",
-        f"d_ana, repaired set {REPAIRED}: {f(r['d_ana'])}",
+        f"d_ana, repaired set {r['design']}: {f(r['d_ana'])}",
         f"d_sim of the certified K (repaired)   paper 0.51 s   project "
         f"{f(r['d_sim_of_K'], 'none:')} {r['d_sim_reason']}",
         f"exact linear margin of that K         {f(r['d_exact_linear_of_K'])}",
@@ -293,26 +289,3 @@ def format_table(res: dict[str, Any]) -> str:
             if 'tracks' in row:
                 lines.append(f"{name}: tracks = {row['tracks']} (ROS graph, the d_sim criterion)")
     return '\n'.join(lines)
-
-
-def reproduce_main(args: Any) -> int:
-    """CLI entry (see the module docstring)."""
-    from delay_tools.errors import DelayToolsError
-    out_dir = Path(args.out)
-    try:
-        res = analytic_results(out_dir)
-        res['corrected'] = corrected_results(out_dir)
-        if not args.no_experiment:
-            res['experiment'] = experiment(out_dir, res['repaired_set']['gains_file'],
-                                           overwrite=args.overwrite,
-                                           corrected=res.get('corrected'))
-    except (DelayToolsError, ValueError) as exc:
-        print(f'reproduce: {exc}', file=sys.stderr)
-        return 1
-    if args.json:
-        print(json.dumps(res, sort_keys=True, default=lambda o: None if o is None else float(o)))
-    else:
-        print(format_table(res))
-        for path in res.get('experiment', {}).get('figures', []):
-            print(f'figure: {path}')
-    return 0

@@ -35,12 +35,21 @@ import time
 from typing import Any
 
 from delay_plant.motor_joints import PUMA_DELAY, PUMA_SIGMA
-
-from delay_tools.lmi import gomez as gomez_lmi
 from delay_tools.dde.roots import rightmost_roots
-from delay_tools.cli.gomez import (
-    DEFAULT_H_SCAN, DEFAULT_N_SCAN, DEFAULT_TAU_BOUND, EXACT_EQUATION, check_result,
-    crossing_analysis, decay_h_intervals, joint_problem, max_h_result, mu_result, solve_result)
+from delay_tools.design.gomez import (
+    DEFAULT_H_SCAN,
+    DEFAULT_N_SCAN,
+    DEFAULT_TAU_BOUND,
+    EXACT_EQUATION,
+    check_result,
+    crossing_analysis,
+    decay_h_intervals,
+    joint_problem,
+    max_h_result,
+    mu_result,
+    solve_result,
+)
+from delay_tools.lmi import gomez as gomez_lmi
 
 __all__ = ['JOINT_KEYS', 'analytic_results', 'format_table']
 
@@ -226,42 +235,3 @@ def format_table(results: dict[str, Any]) -> str:
     notes.append('LMI (9) guarantees decay rate sigma for h < h_max; the exact decay bound '
                  'shows its conservatism.')
     return '\n'.join(lines + ['note: ' + n for n in notes])
-
-
-def reproduce_main(args: Any) -> int:
-    """``python -m delay_tools reproduce gomez [--no-experiment] [--json]``.
-
-    With the experiment, each joint also gets ``experiment``: ``tracking_rms`` per controller
-    (rad) and ``feedback_voltage_rms_ratio_noise`` (PD / delay-based); the full experiment
-    result (bags, figures, every metric) is under the top-level ``experiment``.
-    """
-    import json
-    import sys
-    from pathlib import Path
-
-    from delay_tools.errors import DelayToolsError
-    results = analytic_results()
-    if not args.no_experiment:
-        from delay_tools.papers.gomez_experiment import format_experiment, run_experiment
-        try:
-            experiment = run_experiment(Path(args.out), overwrite=args.overwrite)
-        except (DelayToolsError, ValueError) as exc:
-            print(f'reproduce: experiment failed: {exc}', file=sys.stderr)
-            return 1
-        for joint, row in experiment['joints'].items():
-            results[joint]['experiment'] = {
-                'tracking_rms': row['tracking_rms'],
-                'feedback_voltage_rms_ratio_noise': row['feedback_voltage_rms_ratio_noise'],
-                'voltage_rms_ratio_noise': row['voltage_rms_ratio_noise'],
-            }
-        results['experiment'] = experiment
-    if args.json:
-        print(json.dumps(results, sort_keys=True, default=float))
-        return 0
-    print(format_table(results))
-    if 'experiment' in results:
-        print()
-        print(format_experiment(results['experiment']))
-        for path in results['experiment'].get('figures', []):
-            print(f'figure: {path}')
-    return 0

@@ -11,7 +11,6 @@ computed from the bags: tracking error from the ground truth (/joint_states/true
 
 from __future__ import annotations
 
-import json
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,7 +20,6 @@ import numpy as np
 
 from delay_plant.models import make_model
 from delay_plant.motor_joints import feedforward_voltage
-
 from delay_tools.loop.scenario import Scenario
 
 CONTROLLERS = ('delay_based', 'pd')
@@ -144,15 +142,15 @@ def run_experiment(out_dir: Path, *, duration: float = 8.0, delay: float = 0.0,
             from delay_tools.launch.launcher import launch
             bag = out_dir / f'gomez_{controller}'
             print(f'experiment: {controller} through the ROS graph -> {bag}', file=sys.stderr)
-            result = launch(scenario, bag, overwrite=overwrite)
-            if not result.ok:
-                raise DelayToolsError(f'the {controller} run failed: {result.returncodes}')
+            launched = launch(scenario, bag, overwrite=overwrite)
+            if not launched.ok:
+                raise DelayToolsError(f'the {controller} run failed: {launched.returncodes}')
             runs[controller] = series_from_bag(bag)
             bags[controller] = str(bag)
         else:
             runs[controller] = series_from_simulation(scenario)
         metrics[controller] = run_metrics(runs[controller], scenario)
-    result = {'source': 'ros_graph' if through_ros else 'offline_simulator', 'bags': bags,
+    result: dict[str, Any] = {'source': 'ros_graph' if through_ros else 'offline_simulator', 'bags': bags,
               'duration': duration, 'delay': delay, 'rate_hz': 1000.0,
               'noise_windows': [list(w) for w in NOISE_WINDOWS], 'joints': compare(metrics)}
     if figures:
@@ -221,21 +219,3 @@ def format_experiment(result: dict[str, Any]) -> str:
                      f"{row['feedback_voltage_rms_ratio_quiet']:.2f}x")
     lines.append('(tracking errors in rad from the exact state; voltages in V)')
     return '\n'.join(lines)
-
-
-def experiment_main(args: Any) -> int:
-    """``python -m delay_tools experiment gomez``."""
-    from delay_tools.errors import DelayToolsError
-    try:
-        result = run_experiment(Path(args.out), duration=args.duration, delay=args.delay,
-                                through_ros=not args.offline, overwrite=args.overwrite)
-    except (DelayToolsError, ValueError) as exc:
-        print(f'experiment: {exc}', file=sys.stderr)
-        return 1
-    if args.json:
-        print(json.dumps(result, sort_keys=True))
-    else:
-        print(format_experiment(result))
-        for path in result.get('figures', []):
-            print(f'figure: {path}')
-    return 0
