@@ -20,6 +20,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
 from delay_plant.ros_common import diagnostic_array, loop_qos, ns_from_stamp, run_node, steady_clock
+from delay_plant.timebase import ns_from_seconds
 from delay_tools.bags.cdr import has_header_first, header_stamp_ns, import_message_type
 from delay_tools.errors import RelayError
 from delay_tools.loop.channel import CHANNEL_PARAMETERS, Channel, ChannelParameter, channel_model_from_ros
@@ -73,7 +74,7 @@ class RelayNode(Node):
         self.model = channel_model_from_ros(
             {p.name: gp(p.name).value for p in CHANNEL_PARAMETERS})
         self.channel = Channel(self.model)
-        self.line: DelayLine[bytes] = DelayLine(int(round(delay * 1e9)), order=self.model.order)
+        self.line: DelayLine[bytes] = DelayLine(ns_from_seconds(delay), order=self.model.order)
         self.relayed = 0
         self.history_sent = False
         self.rejected = 0

@@ -27,6 +27,7 @@ from numpy.typing import ArrayLike
 
 from delay_plant.motor_joints import MotorJointParams, MotorJointsPlant, feedforward_voltage
 from delay_plant.plant import ns_to_s, period_ns_from_rate
+from delay_plant.timebase import ns_from_seconds
 
 from ..checks import broadcast_shape, finite_array
 from ..errors import LawError
@@ -123,5 +124,5 @@ def build(model: MotorJointsPlant, params: Mapping[str, Any]) -> DelayBasedLaw:
     h = float(params['h'])
     return DelayBasedLaw(joints, gain_vector(params['k1'], n, 'k1', nonnegative=False),
                          gain_vector(params['k2'], n, 'k2', nonnegative=False),
-                         int(round(h * 1e9)), period_ns,
+                         ns_from_seconds(h), period_ns,
                          reference_from_params(params['reference'], params))

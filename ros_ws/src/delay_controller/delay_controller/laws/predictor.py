@@ -26,6 +26,7 @@ from delay_plant import arm2dof
 from delay_plant.integrator import rk4_step
 from delay_plant.models import Arm2DofPlant
 from delay_plant.plant import ns_to_s, period_ns_from_rate
+from delay_plant.timebase import ns_from_seconds
 
 from ..errors import LawError
 from ..references import reference_from_params
@@ -114,4 +115,4 @@ def build(model: Arm2DofPlant, params: Mapping[str, Any]) -> PredictorLaw:
     reference = reference_from_params(params['reference'], params, trapezoid=False)
     return PredictorLaw(model, gain_vector(params['kp'], n, 'kp'),
                         gain_vector(params['kd'], n, 'kd'), reference,
-                        period_ns, int(round(delay * 1e9)) if delay >= 0 else -1, limit, stride)
+                        period_ns, ns_from_seconds(delay) if delay >= 0 else -1, limit, stride)

@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from delay_controller.laws.base import tracking_error as controller_tracking_error
 from delay_tools.errors import BagError
 
 if TYPE_CHECKING:
@@ -60,8 +61,7 @@ def tracking_error(position: ArrayLike, reference_position: ArrayLike) -> FloatA
     Returns:
         ``e``, float64 of the broadcast shape.
     """
-    return np.asarray(position, dtype=np.float64) - np.asarray(reference_position,
-                                                                dtype=np.float64)
+    return controller_tracking_error(position, reference_position, check=False)
 
 
 # ---------------------------------------------------------------------------------- windows

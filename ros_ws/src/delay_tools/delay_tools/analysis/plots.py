@@ -22,7 +22,7 @@ from matplotlib.figure import Figure
 from delay_tools.errors import DelayToolsError
 
 if TYPE_CHECKING:
-    from collections.abc import Sequence
+    from collections.abc import Callable, Sequence
 
     from numpy.typing import NDArray
 
@@ -109,16 +109,33 @@ def _final_cut(analysis: Analysis) -> float | None:
     return float(run.t[-1] - fraction * (run.t[-1] - run.t[0]))
 
 
-def plot_positions(analyses: Sequence[Analysis], path: Path) -> Path:
-    """q_i vs q_ri per joint (one stacked panel per joint); overlays for several runs."""
+def _joint_panels(analyses: Sequence[Analysis], path: Path, title: str,
+                  draw: Callable[[Any, int, str], None]) -> Path:
+    """One stacked panel per joint of the first run: ``draw(ax, j, name)`` fills each, then the
+    common grid, legend, x label and title (the run's own for one run, ``title`` for several)."""
     names = analyses[0].run.names
     fig = _figure(PANEL_HEIGHT_IN * len(names))
     axes = fig.subplots(len(names), 1, sharex=True, squeeze=False)[:, 0]
     for j, (ax, name) in enumerate(zip(axes, names)):
-        for k, a in enumerate(analyses):
-            if name not in a.run.names:
-                continue
-            col = a.run.names.index(name)
+        draw(ax, j, name)
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7, loc='upper right')
+    axes[-1].set_xlabel('t [s]')
+    fig.suptitle(_title(analyses[0]) if len(analyses) == 1 else title, fontsize=10)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def _runs_with(analyses: Sequence[Analysis], name: str) -> list[tuple[int, Analysis, int]]:
+    """(overlay index, analysis, column of joint ``name``) for the runs that have that joint."""
+    return [(k, a, a.run.names.index(name)) for k, a in enumerate(analyses)
+            if name in a.run.names]
+
+
+def plot_positions(analyses: Sequence[Analysis], path: Path) -> Path:
+    """q_i vs q_ri per joint (one stacked panel per joint); overlays for several runs."""
+    def draw(ax: Any, j: int, name: str) -> None:
+        for k, a, col in _runs_with(analyses, name):
             label = 'q' if len(analyses) == 1 else _label(a)
             ax.plot(*_envelope(a.run.t, a.run.position[:, col]), lw=1.2, color=f'C{k}',
                     label=label)
@@ -128,24 +145,13 @@ def plot_positions(analyses: Sequence[Analysis], path: Path) -> Path:
         ax.set_ylabel(f'{name} [rad]')
         ax.set_title(_panel_label(j, j, f'angle $q_{j + 1}(t)$ vs its desired trajectory '
                                         f'$q_{{r{j + 1}}}(t)$'), fontsize=9)
-        ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=7, loc='upper right')
-    axes[-1].set_xlabel('t [s]')
-    fig.suptitle(_title(analyses[0]) if len(analyses) == 1 else 'joint angles', fontsize=10)
-    fig.tight_layout()
-    return _save(fig, path)
+    return _joint_panels(analyses, path, 'joint angles', draw)
 
 
 def plot_error(analyses: Sequence[Analysis], path: Path) -> Path:
     """Tracking error e = q - q_r per joint, final window shaded (single run)."""
-    names = analyses[0].run.names
-    fig = _figure(PANEL_HEIGHT_IN * len(names))
-    axes = fig.subplots(len(names), 1, sharex=True, squeeze=False)[:, 0]
-    for j, (ax, name) in enumerate(zip(axes, names)):
-        for k, a in enumerate(analyses):
-            if name not in a.run.names:
-                continue
-            col = a.run.names.index(name)
+    def draw(ax: Any, j: int, name: str) -> None:
+        for k, a, col in _runs_with(analyses, name):
             sel = a.run.has_reference
             ax.plot(*_envelope(a.run.t[sel], a.run.error[sel, col]), lw=1.0, color=f'C{k}',
                     label=_label(a) if len(analyses) > 1 else f'e = q - q_r ({name})')
@@ -156,24 +162,13 @@ def plot_error(analyses: Sequence[Analysis], path: Path) -> Path:
         ax.set_ylabel('error [rad]')
         ax.set_title(_panel_label(j, j, f'tracking error $e_{j + 1} = q_{j + 1} - '
                                         f'q_{{r{j + 1}}}$'), fontsize=9)
-        ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=7, loc='upper right')
-    axes[-1].set_xlabel('t [s]')
-    fig.suptitle(_title(analyses[0]) if len(analyses) == 1 else 'tracking error', fontsize=10)
-    fig.tight_layout()
-    return _save(fig, path)
+    return _joint_panels(analyses, path, 'tracking error', draw)
 
 
 def plot_effort(analyses: Sequence[Analysis], path: Path) -> Path:
     """Applied joint torques per joint with the saturation limit (the papers' Fig. 2 layout)."""
-    names = analyses[0].run.names
-    fig = _figure(PANEL_HEIGHT_IN * len(names))
-    axes = fig.subplots(len(names), 1, sharex=True, squeeze=False)[:, 0]
-    for j, (ax, name) in enumerate(zip(axes, names)):
-        for k, a in enumerate(analyses):
-            if name not in a.run.names:
-                continue
-            col = a.run.names.index(name)
+    def draw(ax: Any, j: int, name: str) -> None:
+        for k, a, col in _runs_with(analyses, name):
             ax.plot(*_envelope(a.run.t, a.run.effort[:, col]), lw=1.0, color=f'C{k}',
                     label=_label(a) if len(analyses) > 1 else f'$\\tau_{j + 1}$ applied')
         limit = _limits(analyses[0], name)
@@ -183,12 +178,7 @@ def plot_effort(analyses: Sequence[Analysis], path: Path) -> Path:
                            label='limit' if sign > 0 else None)
         ax.set_ylabel(f'{name} [N m]')
         ax.set_title(f'({chr(ord("a") + j)}): joint torque $\\tau_{{{j + 1}}}$', fontsize=9)
-        ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=7, loc='upper right')
-    axes[-1].set_xlabel('t [s]')
-    fig.suptitle(_title(analyses[0]) if len(analyses) == 1 else 'joint torques', fontsize=10)
-    fig.tight_layout()
-    return _save(fig, path)
+    return _joint_panels(analyses, path, 'joint torques', draw)
 
 
 def plot_delay_histogram(analyses: Sequence[Analysis], path: Path) -> Path:

@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
+from delay_plant.timebase import NS_PER_S
 from delay_tools.errors import RelayError
 
 if TYPE_CHECKING:
@@ -76,7 +77,7 @@ def header_stamp_ns(cdr: bytes | memoryview) -> int:
     except ValueError as exc:
         raise RelayError(str(exc)) from None
     sec, nanosec = struct.unpack_from(order + 'iI', cdr, STAMP_OFFSET)
-    return sec * 1_000_000_000 + nanosec
+    return sec * NS_PER_S + nanosec
 
 
 # ---------------------------------------------------------------------------------- decoding
@@ -134,7 +135,7 @@ class CdrReader:
     def stamp_ns(self) -> int:
         """A ``builtin_interfaces/Time`` (int32 sec, uint32 nanosec) as ns."""
         sec = self.i32()
-        return sec * 1_000_000_000 + self.u32()
+        return sec * NS_PER_S + self.u32()
 
     def string(self) -> str:
         """A NUL-terminated UTF-8 string with its uint32 length (which counts the NUL).

@@ -29,6 +29,7 @@ import numpy as np
 from mcap.records import Channel, Schema
 from numpy.typing import NDArray
 
+from delay_plant.timebase import NS_PER_S
 from delay_tools.bags.cdr import (
     CdrReader,
     JointStateLayout,
@@ -234,7 +235,7 @@ class _TopicAcc:
         nsec = np.ascontiguousarray(mat[:, 8:12]).view(end + 'u4').reshape(-1).astype(np.int64)
         part: dict[str, NDArray[Any]] = {
             'seq': batch.seq[idx], 'log': batch.log[idx], 'pub': batch.pub[idx],
-            'stamp': sec * 1_000_000_000 + nsec,
+            'stamp': sec * NS_PER_S + nsec,
         }
         for key, (at, count) in zip(('position', 'velocity', 'effort'), layout.arrays):
             if count == n and n:
@@ -262,7 +263,7 @@ class _TopicAcc:
             else:
                 sec = np.ascontiguousarray(mat[:, 4:8]).view(end + 'i4').reshape(-1)
                 nsec = np.ascontiguousarray(mat[:, 8:12]).view(end + 'u4').reshape(-1)
-                stamps = sec.astype(np.int64) * 1_000_000_000 + nsec.astype(np.int64)
+                stamps = sec.astype(np.int64) * NS_PER_S + nsec.astype(np.int64)
             self.parts.append({'seq': batch.seq[group], 'log': batch.log[group],
                                'pub': batch.pub[group], 'stamp': stamps})
 

@@ -429,37 +429,6 @@ def _run_check(args: argparse.Namespace) -> int:
     return 0 if res['satisfies'] else 1
 
 
-def _gains_file_contents(results: list[dict[str, Any]], jps: list[JointProblem], sigma: float,
-                         h: float, eps: float, solver: str) -> dict[str, Any]:
-    cert: dict[str, Any] = {}
-    for res in results:
-        j = res['joint']
-        P = np.array(res['P'])
-        cert[f'lmi9_joint{j}'] = res['certificate']
-        cert[f'P_positive_joint{j}'] = float(np.linalg.eigvalsh(-P).max())
-        cert[f'r_positive_joint{j}'] = -float(res['r'])
-    cert['ok'] = all(v < 0 for v in cert.values())
-    statuses = sorted({res['status'] for res in results})
-    return {
-        'law': LAW_NAME, 'model': MODEL_NAME,
-        'joint_names': [f'joint{jp.joint}' for jp in jps], 'delay': h,
-        'design': {'method': 'Gomez Theorem 4, LMI (9); k1, k2 given, (P, r) solved',
-                   'sigma': sigma, 'h': h, 'eps': eps,
-                   'J_m': [jp.params.J_m for jp in jps], 'B_m': [jp.params.B_m for jp in jps],
-                   'K_m': [jp.params.K_m for jp in jps], 'r_m': [jp.params.r for jp in jps]},
-        'matrices': {'k1': np.array([res['k1'] for res in results]),
-                     'k2': np.array([res['k2'] for res in results]),
-                     **{f"P_joint{res['joint']}": np.array(res['P']) for res in results}},
-        'scalars': {'h': h, 'sigma': sigma,
-                    **{f"r_joint{res['joint']}": float(res['r']) for res in results}},
-        'solver': {'name': solver, 'status': ','.join(statuses),
-                   'seconds': float(sum(res['seconds'] for res in results)),
-                   'per_joint': {f"joint{res['joint']}": {'status': res['status'],
-                                                          'seconds': res['seconds']}
-                                 for res in results}},
-        'certificate': cert,
-    }
-
 
 def _run_solve(args: argparse.Namespace) -> int:
     joints = [1, 2] if args.joint == 'all' else [int(args.joint)]

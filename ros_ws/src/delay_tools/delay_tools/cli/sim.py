@@ -6,6 +6,7 @@ import argparse
 import json
 import sys
 
+from delay_tools.analysis.metrics import max_abs, rms
 from delay_tools.cli.options import CONTROLLER_CHOICES, MODEL_CHOICES, add_channel_arguments, channel_options
 from delay_tools.errors import DelayToolsError
 from delay_tools.loop.scenario import Scenario, default_scenario, override_scenario
@@ -29,7 +30,6 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 
 def main(args: argparse.Namespace) -> int:
     """``python -m delay_tools sim``: see ``--help``. Exit 0 ok, 2 bad input."""
-    import numpy as np
 
     from delay_tools.loop.simulator import simulate
     try:
@@ -43,9 +43,8 @@ def main(args: argparse.Namespace) -> int:
         print(f'sim: {exc}', file=sys.stderr)
         return 2
     err = result.tracking_error
-    joints = {name: {'rms_error': float(np.sqrt(np.mean(err[:, j] ** 2))),
-                     'max_error': float(np.max(np.abs(err[:, j]))),
-                     'effort_peak': float(np.max(np.abs(result.applied_effort[:, j])))}
+    joints = {name: {'rms_error': rms(err[:, j]), 'max_error': max_abs(err[:, j]),
+                     'effort_peak': max_abs(result.applied_effort[:, j])}
               for j, name in enumerate(result.joint_names)}
     out = {'scenario': scenario.to_dict(), 'joints': joints, 'ticks': len(result.stamp_ns)}
     if args.json:

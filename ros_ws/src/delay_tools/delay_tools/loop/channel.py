@@ -20,6 +20,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from delay_plant.timebase import ns_from_seconds
 from delay_tools.errors import RelayError
 
 DELAY_KINDS = ('constant', 'uniform', 'gamma')
@@ -233,7 +234,7 @@ class Channel:
         if lost:
             self.dropped += 1
             return None
-        return int(round(delay * 1e9))
+        return ns_from_seconds(delay)
 
 
 

@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING, Any, Mapping
 
 import yaml
 
+from delay_plant.timebase import ns_from_seconds
 from delay_tools.errors import ScenarioError
 
 if TYPE_CHECKING:
@@ -114,7 +115,7 @@ class Scenario:
 
     @property
     def delay_ns(self) -> int:
-        return int(round(self.delay * 1e9))
+        return ns_from_seconds(self.delay)
 
     def replace(self, **changes: Any) -> 'Scenario':
         """A copy with ``changes`` applied (unknown names raise :class:`ScenarioError`)."""

@@ -13,11 +13,12 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from delay_controller.laws.base import Measurement
+from delay_controller.laws.base import Measurement, tracking_error
 from delay_controller.registry import make_law, params_with_gains
 from delay_plant.models import make_model
 from delay_plant.plant import PlantStepper
 from delay_plant.sensor import NoiseSource
+from delay_plant.timebase import ns_from_seconds
 from delay_tools.loop.channel import Channel
 from delay_tools.loop.delay_line import DelayLine
 from delay_tools.loop.scenario import Scenario
@@ -55,8 +56,8 @@ class SimulationResult:
 
     @property
     def tracking_error(self) -> FloatArray:
-        """q(t_k) - q_r(t_k) with the exact q, shape (N+1, n), rad."""
-        return self.true_position - self.reference_position
+        """e = q(t_k) - q_r(t_k) with the exact q, shape (N+1, n), rad."""
+        return tracking_error(self.true_position, self.reference_position, check=False)
 
 
 def simulate(scenario: Scenario) -> SimulationResult:
@@ -79,7 +80,7 @@ def simulate(scenario: Scenario) -> SimulationResult:
     channel = Channel(channel_model)
     line: DelayLine[Measurement] = DelayLine(scenario.delay_ns, order=channel_model.order)
     command_line: DelayLine[np.ndarray] | None = DelayLine(
-        int(round(scenario.command_delay * 1e9))) if scenario.command_delay > 0 else None
+        ns_from_seconds(scenario.command_delay)) if scenario.command_delay > 0 else None
     n = stepper.n_joints
     steps = scenario.ticks
     state = np.concatenate((np.asarray(scenario.initial_position, dtype=np.float64),

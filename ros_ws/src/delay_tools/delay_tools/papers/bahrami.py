@@ -190,8 +190,10 @@ def experiment(out_dir: Path, gains: str, *, overwrite: bool,
 def _tracks_from_bag(states: Any, reference: Any, tracks: Any) -> bool:
     """The offline bisection's criterion applied to a recorded run."""
     from types import SimpleNamespace
+
+    from delay_tools.analysis.align import tracking_error
     result = SimpleNamespace(stamp_ns=states.stamp_ns,
-                             tracking_error=states.position - reference.position)
+                             tracking_error=tracking_error(states.position, reference.position))
     return bool(tracks(result)[0])
 
 

@@ -20,6 +20,8 @@ import numpy as np
 
 from delay_plant.models import make_model
 from delay_plant.motor_joints import feedforward_voltage
+from delay_tools.analysis.align import tracking_error
+from delay_tools.analysis.metrics import rms
 from delay_tools.loop.scenario import Scenario
 
 CONTROLLERS = ('delay_based', 'pd')
@@ -78,7 +80,8 @@ def series_from_simulation(scenario: Scenario) -> RunSeries:
 
 
 def _rms(x: np.ndarray) -> float:
-    return float(np.sqrt(np.mean(x ** 2))) if x.size else float('nan')
+    value = rms(x)
+    return float('nan') if value is None else value
 
 
 def run_metrics(run: RunSeries, scenario: Scenario) -> dict[str, dict[str, float]]:
@@ -89,7 +92,7 @@ def run_metrics(run: RunSeries, scenario: Scenario) -> dict[str, dict[str, float
     u_pr = np.array([feedforward_voltage(joints, q, qd, qdd) for q, qd, qdd in zip(
         run.reference_position, run.reference_velocity, run.reference_acceleration)])
     feedback = run.voltage - u_pr
-    error = run.true_position - run.reference_position
+    error = tracking_error(run.true_position, run.reference_position)
     # Noise reaches the voltage from a window's start until its end plus the controllers'
     # memory: one sample for PD's backward difference, h for the delayed term of the
     # delay-based law. "noise" is that span for both controllers; "quiet" is noise-free.
