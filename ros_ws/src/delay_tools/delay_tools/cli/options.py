@@ -6,6 +6,7 @@ import argparse
 from typing import Any
 
 from delay_controller.registry import law_names
+from delay_tools.errors import ArgumentProblem
 from delay_tools.loop.channel import CHANNEL_PARAMETERS, ChannelParameter
 
 #: ``--controller`` choices.
@@ -62,7 +63,7 @@ def channel_options(args: argparse.Namespace) -> dict[str, Any]:
     for item in getattr(args, 'channel_param', []):
         key, sep, value = item.partition('=')
         if not sep:
-            raise ValueError(f'--channel-param expects KEY=VALUE, got {item!r}')
+            raise ArgumentProblem(f'--channel-param expects KEY=VALUE, got {item!r}')
         try:
             channel[key] = float(value)
         except ValueError:
@@ -74,11 +75,14 @@ def per_joint(text: str | None) -> list[float] | None:
     """``'1,2'`` -> ``[1.0, 2.0]`` (one value or one per joint); None stays None.
 
     Raises:
-        ValueError: a value is not a number.
+        ArgumentProblem: a value is not a number.
     """
     if text is None:
         return None
-    return [float(v) for v in text.split(',')]
+    try:
+        return [float(v) for v in text.split(',')]
+    except ValueError:
+        raise ArgumentProblem(f'expected a number or comma-separated numbers, got {text!r}') from None
 
 
 def given(**values: Any) -> dict[str, Any]:

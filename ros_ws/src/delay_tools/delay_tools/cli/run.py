@@ -9,6 +9,8 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
+from delay_controller.errors import ControllerError
+from delay_plant.errors import PlantError
 from delay_tools.cli.options import (
     CONTROLLER_CHOICES,
     MODEL_CHOICES,
@@ -82,7 +84,7 @@ def main(argv: Sequence[str] | None, *, parser: argparse.ArgumentParser) -> int:
               f'{scenario.duration:g} s (ROS_DOMAIN_ID={child_environment()["ROS_DOMAIN_ID"]}) '
               f'-> {bag}', file=sys.stderr)
         result = launch(scenario, bag, overwrite=args.overwrite, mode=args.mode)
-    except (DelayToolsError, ValueError) as exc:
+    except (DelayToolsError, ControllerError, PlantError) as exc:  # the user's input
         print(f'run: {exc}', file=sys.stderr)
         return 2
     if not result.ok:

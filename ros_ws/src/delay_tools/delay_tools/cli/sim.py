@@ -6,6 +6,8 @@ import argparse
 import json
 import sys
 
+from delay_controller.errors import ControllerError
+from delay_plant.errors import PlantError
 from delay_tools.analysis.metrics import max_abs, rms
 from delay_tools.cli.options import CONTROLLER_CHOICES, MODEL_CHOICES, add_channel_arguments, channel_options
 from delay_tools.errors import DelayToolsError
@@ -39,7 +41,7 @@ def main(args: argparse.Namespace) -> int:
             command_delay=args.command_delay, controller=args.controller, model=args.model,
             gains_file=args.gains)
         result = simulate(scenario)
-    except (DelayToolsError, ValueError) as exc:
+    except (DelayToolsError, ControllerError, PlantError) as exc:  # the user's input
         print(f'sim: {exc}', file=sys.stderr)
         return 2
     err = result.tracking_error
