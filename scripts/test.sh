@@ -31,6 +31,15 @@ fi
 # Small dense eigenproblems (LMI certificates, DDE spectra) are faster single-threaded on 2 cores.
 export OPENBLAS_NUM_THREADS="${OPENBLAS_NUM_THREADS:-1}"
 
+# Static checks first (seconds): lint + import order (ruff.toml), types (mypy.ini). The
+# dependency contract (.importlinter) runs inside pytest (tests/test_architecture.py).
+# DELAY_LOOP_SKIP_STATIC=1 skips them (e.g. while iterating on one test).
+if [ "${DELAY_LOOP_SKIP_STATIC:-0}" != 1 ]; then
+    "$ROOT/.venv/bin/ruff" check --quiet "$ROOT" || { echo "test.sh: ruff found problems" >&2; exit 1; }
+    "$PY" -m mypy --config-file "$ROOT/mypy.ini" -p delay_plant -p delay_controller -p delay_tools \
+        || { echo "test.sh: mypy found problems" >&2; exit 1; }
+fi
+
 set +e
 "$PY" -m pytest "$@"
 status=$?
