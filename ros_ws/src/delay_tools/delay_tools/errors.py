@@ -51,3 +51,7 @@ class ArgumentProblem(DelayToolsError, ValueError):
 #: escapes a computation is a failure or a bug and is not disguised as one.
 ARGUMENT_ERRORS: tuple[type[Exception], ...] = (
     ArgumentProblem, LmiArgumentError, JensenLmiError, DdeError, DesignError, ScenarioError)
+
+
+class LiveViewError(DelayToolsError):
+    """The live view (Foxglove WebSocket server) cannot start or serve (the message says why)."""

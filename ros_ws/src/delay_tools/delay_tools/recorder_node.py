@@ -33,6 +33,7 @@ from delay_tools.bags.cdr import has_header_first, header_stamp_ns, import_messa
 from delay_tools.bags.manifest import base_manifest
 from delay_tools.bags.writer import BagWriter, qos_yaml
 from delay_tools.errors import BagError, DelayToolsError
+from delay_tools.live.server import LiveServer
 
 #: topic -> type of every topic of the loop, in the order they are subscribed (plant's last).
 LOOP_TOPICS: dict[str, str] = {
@@ -87,6 +88,11 @@ class RecorderNode(Node):
                         'EventsExecutor cannot deliver it: set false there; publish time is then '
                         'the header stamp (ns), or the receive time for types without a header)',
             **ro))
+        self.declare_parameter('foxglove_port', -1, ParameterDescriptor(
+            description='serve every recorded topic live on a Foxglove WebSocket server at this '
+                        'TCP port (-1: off; 0: any free port)', **ro))
+        self.declare_parameter('foxglove_host', '127.0.0.1', ParameterDescriptor(
+            description='interface the Foxglove server binds to', **ro))
         gp = self.get_parameter
         output = str(gp('output').value)
         if not output:
@@ -144,6 +150,12 @@ class RecorderNode(Node):
         self.create_timer(1.0, self._publish_status, clock=steady_clock())
         self.create_timer(float(gp('flush_period').value), self.writer.flush,
                           clock=steady_clock())
+        self.live: LiveServer | None = None
+        if int(gp('foxglove_port').value) >= 0:
+            self.live = LiveServer(self.topics, host=str(gp('foxglove_host').value),
+                                   port=int(gp('foxglove_port').value),
+                                   parameters=self.manifest)
+            self.get_logger().info(f'Foxglove live view at {self.live.url}')
         self.get_logger().info(f'recording {len(self.topics)} topics into {output}')
 
     def _subscribe(self, topic: str) -> None:
@@ -170,12 +182,16 @@ class RecorderNode(Node):
     def _store(self, topic: str, data: bytes, received: int, source: int) -> None:
         self.writer.write(topic, data, received, source)
         self.received += 1
+        if self.live is not None:
+            self.live.log(topic, data, received)
         if topic == '/diagnostics':
             self._on_diagnostics(data)
 
     def _publish_status(self) -> None:
-        self.diag_pub.publish(diagnostic_array('recorder', 'recording', {
-            'messages': self.received, 'topics_subscribed': len(self.subs)}))
+        values: dict[str, Any] = {'messages': self.received, 'topics_subscribed': len(self.subs)}
+        if self.live is not None:
+            values['live_dropped'] = self.live.dropped_messages
+        self.diag_pub.publish(diagnostic_array('recorder', 'recording', values))
 
     def _open_gate_when_matched(self) -> None:
         if bool(self.get_parameter('require_publishers').value):
@@ -238,7 +254,13 @@ class RecorderNode(Node):
         return not problems
 
     def close(self) -> None:
-        self.writer.close()
+        try:
+            self.writer.close()
+        finally:
+            if self.live is not None:
+                self.get_logger().info(f'Foxglove live view closed ({self.live.dropped_messages} '
+                                       'messages dropped for slow clients)')
+                self.live.stop()
 
 
 def drain(executor: SingleThreadedExecutor, node: RecorderNode, *, quiet: float = 0.3,

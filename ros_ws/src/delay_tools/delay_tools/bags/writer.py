@@ -157,6 +157,22 @@ def _get_typestore() -> Typestore:
     return _typestore
 
 
+def ros2msg_definition(msgtype: str) -> str:
+    """The ``ros2msg`` schema text of ``msgtype`` (as the bag's schema records hold it).
+
+    Raises:
+        BagError: the type is unknown to the Jazzy typestore.
+    """
+    from rosbags.typesys.base import TypesysError  # noqa: PLC0415 - with the typestore
+
+    try:
+        msgdef, _ = _get_typestore().generate_msgdef(msgtype, ros_version=2)
+    except (TypesysError, KeyError) as exc:
+        msg = f'Message type {msgtype!r} is unknown to the typestore: {exc}'
+        raise BagError(msg) from exc
+    return msgdef
+
+
 def _package_version(name: str) -> str:
     """Return the installed version of a distribution, or ``'unknown'``."""
     try:

@@ -65,6 +65,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     rec_p.add_argument('--out', help='output bag directory (default: <BAG>_recovered)')
     rec_p.add_argument('--overwrite', action='store_true', help='replace the output if it exists')
     rec_p.add_argument('--json', action='store_true', help='print one JSON object')
+    from delay_tools.cli.view import add_parser as add_view_parser
+    add_view_parser(sub)
     argv = list(sys.argv[1:] if argv is None else argv)
     args, _ = parser.parse_known_args(argv)
     if args.command == 'run':
@@ -95,6 +97,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command == 'recover':
         from delay_tools.cli.recover import recover_main
         return recover_main(args)
+    if args.command == 'view':
+        from delay_tools.cli.view import view_main
+        return view_main(args)
     if args.command == 'bench':
         from delay_tools.bench.graph import bench_main
         return bench_main(args)

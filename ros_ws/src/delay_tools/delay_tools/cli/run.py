@@ -47,6 +47,11 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument('--out', help='bag directory to create (default runs/<time>_<controller>_d<d>)')
     p.add_argument('--overwrite', action='store_true', help='replace an existing bag directory')
     p.add_argument('--json', action='store_true', help='print the summary as one JSON object')
+    p.add_argument('--foxglove', nargs='?', type=int, const=8765, default=None, metavar='PORT',
+                   help='serve the run live on a Foxglove WebSocket server (default port 8765; '
+                   'open ws://HOST:PORT in Foxglove)')
+    p.add_argument('--foxglove-host', default='127.0.0.1',
+                   help='interface the Foxglove server binds to (default 127.0.0.1)')
     p.add_argument('--no-analysis', action='store_true',
                    help='skip the analysis report (<bag>_analysis/report.md + plots) at the end')
     return p
@@ -81,7 +86,12 @@ def main(argv: Sequence[str] | None, *, parser: argparse.ArgumentParser) -> int:
         print(f'launcher: {args.mode} {scenario.controller} at d = {scenario.delay:g} s for '
               f'{scenario.duration:g} s (ROS_DOMAIN_ID={child_environment()["ROS_DOMAIN_ID"]}) '
               f'-> {bag}', file=sys.stderr)
-        result = launch(scenario, bag, overwrite=args.overwrite, mode=args.mode)
+        foxglove = None if args.foxglove is None else (args.foxglove_host, args.foxglove)
+        if foxglove is not None:
+            print(f'launcher: Foxglove live view at ws://{foxglove[0]}:{foxglove[1]}',
+                  file=sys.stderr)
+        result = launch(scenario, bag, overwrite=args.overwrite, mode=args.mode,
+                        foxglove=foxglove)
     except (DelayToolsError, ValueError) as exc:
         print(f'run: {exc}', file=sys.stderr)
         return 2

@@ -100,8 +100,12 @@ def _stop(proc: subprocess.Popen, timeout: float) -> int | None:
 
 def launch(scenario: Scenario, bag: Path, *, overwrite: bool = False, record: bool = True,
            log_stream: Any = None, timeout: float | None = None,
-           manifest: dict[str, Any] | None = None, mode: str = 'lockstep') -> LaunchResult:
+           manifest: dict[str, Any] | None = None, mode: str = 'lockstep',
+           foxglove: tuple[str, int] | None = None) -> LaunchResult:
     """Run ``scenario`` through the ROS graph as four processes; the bag goes to ``bag``.
+
+    ``foxglove=(host, port)`` makes the recorder serve every topic live on a Foxglove WebSocket
+    server (see :mod:`delay_tools.live.server`).
 
     Raises:
         ScenarioError: the bag directory exists and ``overwrite`` is false.
@@ -116,6 +120,10 @@ def launch(scenario: Scenario, bag: Path, *, overwrite: bool = False, record: bo
     run_manifest.update(manifest or {})
     params = node_parameters(scenario, bag, record=record, manifest=run_manifest,
                              overwrite=overwrite, mode=mode)
+    if foxglove is not None:
+        if 'recorder' not in params:
+            raise ScenarioError('the Foxglove live view is served by the recorder: record=True')
+        params['recorder'].update(foxglove_host=foxglove[0], foxglove_port=int(foxglove[1]))
     env = child_environment()
     out = log_stream if log_stream is not None else sys.stderr
     result = LaunchResult(bag)
