@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 
 from delay_tools.errors import DelayToolsError
 
@@ -47,6 +48,8 @@ def view_main(args: argparse.Namespace) -> int:
             print('view: waiting for a client to subscribe', file=sys.stderr, flush=True)
             wait_for_subscriber(server)
         sent = play_bag(args.bag, server, rate=args.rate, loop=args.loop)
+        # The SDK sends from per-client queues on its own threads: let them drain before closing.
+        time.sleep(1.0)
         print(f'view: sent {sent} messages', file=sys.stderr)
     except KeyboardInterrupt:
         pass

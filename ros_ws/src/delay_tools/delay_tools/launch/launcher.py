@@ -145,8 +145,11 @@ def launch(scenario: Scenario, bag: Path, *, overwrite: bool = False, record: bo
             plant = procs['plant']
             deadline = time.monotonic() + limit
             while plant.poll() is None:
+                # A recorder that exits 0 has closed a complete bag (the plant finished and is
+                # only slow to exit, e.g. on a loaded machine): not an early exit.
                 early = [(n, p.returncode) for n, p in procs.items()
-                         if n != 'plant' and p.poll() is not None]
+                         if n != 'plant' and p.poll() is not None
+                         and not (n == 'recorder' and p.returncode == 0)]
                 if early:
                     name, code = early[0]
                     print(f'launcher: the {name} exited early with code {code}; stopping the '
