@@ -18,7 +18,7 @@ import json
 import logging
 import re
 import threading
-from typing import Any, Mapping
+from typing import Any, Mapping, cast
 
 from delay_tools.bags.writer import ros2msg_definition
 from delay_tools.errors import BagError, LiveViewError
@@ -103,7 +103,7 @@ class LiveServer:
         try:
             self._server = foxglove.start_server(
                 name=name, host=host, port=port, context=self._context,
-                capabilities=[Capability.Parameters], server_listener=_Listener(self),
+                capabilities=[Capability.Parameters], server_listener=cast(Any, _Listener(self)),
                 message_backlog_size=backlog)
         except Exception as exc:  # noqa: BLE001 - the SDK raises plain RuntimeError/OSError
             logging.getLogger('foxglove').removeHandler(self._drops)
