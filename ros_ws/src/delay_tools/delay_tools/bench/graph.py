@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from delay_tools.loop.scenario import Scenario
+from delay_tools.progress import step
 
 
 def _fresh_context() -> Any:
@@ -171,6 +172,7 @@ def bench_main(args: Any) -> int:
     for repeat in range(args.repeats):
         for name, case in cases.items():
             value = case(args.steps)
+            step(f'{name} {value:.0f} steps/s')
             samples[name].append(value)
             print(f'bench: repeat {repeat + 1}/{args.repeats} {name}: {value:.1f} steps/s',
                   file=sys.stderr)

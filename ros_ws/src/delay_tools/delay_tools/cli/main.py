@@ -6,8 +6,13 @@ import argparse
 import sys
 from typing import Sequence
 
+from delay_tools import progress
 from delay_tools.cli import run as run_command
 from delay_tools.cli import sim as sim_command
+
+#: Commands that can take more than a few seconds: they show a progress bar on a terminal.
+LONG_COMMANDS = frozenset({'reproduce', 'experiment', 'margin', 'lmi', 'design', 'recover',
+                           'bench', 'gomez', 'sweep', 'view'})
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -72,6 +77,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command == 'run':
         return run_command.main(argv[1:], parser=run_p)
     args = parser.parse_args(argv)
+    # A bar on stderr for the long commands, on a terminal and without --json only.
+    label = ' '.join(a for a in argv[:2] if not a.startswith('-'))
+    show = args.command in LONG_COMMANDS and progress.enabled(
+        json_output=bool(getattr(args, 'json', False)))
+    with progress.task(label, show=show):
+        return _dispatch(parser, args)
+
+
+def _dispatch(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    """Run the parsed subcommand (every one but ``run``); its exit code."""
     if args.command == 'sim':
         return sim_command.main(args)
     if args.command in ('analyze', 'compare'):

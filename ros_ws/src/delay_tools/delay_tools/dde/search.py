@@ -16,6 +16,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.optimize import brentq
 
+from delay_tools.progress import step
+
 __all__ = ['BRENT_RTOL', 'bracket_and_bisect', 'negative_intervals', 'sign_changes']
 
 #: scipy's default relative tolerance of :func:`scipy.optimize.brentq` (4 machine epsilons).
@@ -36,20 +38,25 @@ def bracket_and_bisect(ok: Callable[[float], bool], *, start: float, cap: float,
         (lo, hi, capped): lo the largest x found ok (0.0 if not even ``floor`` is), hi the
         smallest found not ok, capped True when ``cap`` itself is ok.
     """
+    def tried(x: float) -> bool:
+        result = ok(x)
+        step(f'{x:.6g}: {"ok" if result else "not ok"}')
+        return result
+
     lo, hi = 0.0, min(start, cap)
-    if ok(hi):
+    if tried(hi):
         lo = hi
         while True:
             if lo >= cap:
                 return cap, cap, True
             hi = min(2.0 * lo, cap)
-            if not ok(hi):
+            if not tried(hi):
                 break
             lo = hi
     else:
         while hi > floor:
             cand = 0.5 * hi
-            if ok(cand):
+            if tried(cand):
                 lo = cand
                 break
             hi = cand
@@ -57,7 +64,7 @@ def bracket_and_bisect(ok: Callable[[float], bool], *, start: float, cap: float,
             return 0.0, hi, False
     while hi - lo > tol:
         mid = 0.5 * (lo + hi)
-        if ok(mid):
+        if tried(mid):
             lo = mid
         else:
             hi = mid

@@ -23,6 +23,7 @@ from delay_tools.errors import ScenarioError
 from delay_tools.launch.domains import ensure_domain_id
 from delay_tools.launch.parameters import node_parameters, scenario_manifest, write_params_file
 from delay_tools.loop.scenario import Scenario
+from delay_tools.progress import step
 
 NODE_MODULES = {
     'recorder': 'delay_tools.recorder_node',
@@ -178,6 +179,7 @@ def launch(scenario: Scenario, bag: Path, *, overwrite: bool = False, record: bo
                 if name in procs:
                     result.returncodes[name] = _stop(procs[name], 15.0)
     result.wall_seconds = time.monotonic() - started
+    step(f'run {bag.name} ({result.wall_seconds:.0f} s)')
     return result
 
 
