@@ -6,8 +6,13 @@ import argparse
 import sys
 from typing import Sequence
 
+from delay_tools import progress
 from delay_tools.cli import run as run_command
 from delay_tools.cli import sim as sim_command
+
+#: Commands that can take more than a few seconds: they show a progress bar on a terminal.
+LONG_COMMANDS = frozenset({'reproduce', 'experiment', 'margin', 'lmi', 'design', 'recover',
+                           'bench', 'gomez', 'sweep', 'view'})
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -65,11 +70,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     rec_p.add_argument('--out', help='output bag directory (default: <BAG>_recovered)')
     rec_p.add_argument('--overwrite', action='store_true', help='replace the output if it exists')
     rec_p.add_argument('--json', action='store_true', help='print one JSON object')
+    from delay_tools.cli.view import add_parser as add_view_parser
+    add_view_parser(sub)
     argv = list(sys.argv[1:] if argv is None else argv)
     args, _ = parser.parse_known_args(argv)
     if args.command == 'run':
         return run_command.main(argv[1:], parser=run_p)
     args = parser.parse_args(argv)
+    # A bar on stderr for the long commands, on a terminal and without --json only.
+    label = ' '.join(a for a in argv[:2] if not a.startswith('-'))
+    show = args.command in LONG_COMMANDS and progress.enabled(
+        json_output=bool(getattr(args, 'json', False)))
+    with progress.task(label, show=show):
+        return _dispatch(parser, args)
+
+
+def _dispatch(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    """Run the parsed subcommand (every one but ``run``); its exit code."""
     if args.command == 'sim':
         return sim_command.main(args)
     if args.command in ('analyze', 'compare'):
@@ -95,6 +112,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command == 'recover':
         from delay_tools.cli.recover import recover_main
         return recover_main(args)
+    if args.command == 'view':
+        from delay_tools.cli.view import view_main
+        return view_main(args)
     if args.command == 'bench':
         from delay_tools.bench.graph import bench_main
         return bench_main(args)

@@ -23,6 +23,7 @@ from delay_tools.errors import ScenarioError
 from delay_tools.launch.domains import ensure_domain_id
 from delay_tools.launch.parameters import node_parameters, scenario_manifest, write_params_file
 from delay_tools.loop.scenario import Scenario
+from delay_tools.progress import step
 
 NODE_MODULES = {
     'recorder': 'delay_tools.recorder_node',
@@ -100,8 +101,12 @@ def _stop(proc: subprocess.Popen, timeout: float) -> int | None:
 
 def launch(scenario: Scenario, bag: Path, *, overwrite: bool = False, record: bool = True,
            log_stream: Any = None, timeout: float | None = None,
-           manifest: dict[str, Any] | None = None, mode: str = 'lockstep') -> LaunchResult:
+           manifest: dict[str, Any] | None = None, mode: str = 'lockstep',
+           foxglove: tuple[str, int] | None = None) -> LaunchResult:
     """Run ``scenario`` through the ROS graph as four processes; the bag goes to ``bag``.
+
+    ``foxglove=(host, port)`` makes the recorder serve every topic live on a Foxglove WebSocket
+    server (see :mod:`delay_tools.live.server`).
 
     Raises:
         ScenarioError: the bag directory exists and ``overwrite`` is false.
@@ -116,6 +121,10 @@ def launch(scenario: Scenario, bag: Path, *, overwrite: bool = False, record: bo
     run_manifest.update(manifest or {})
     params = node_parameters(scenario, bag, record=record, manifest=run_manifest,
                              overwrite=overwrite, mode=mode)
+    if foxglove is not None:
+        if 'recorder' not in params:
+            raise ScenarioError('the Foxglove live view is served by the recorder: record=True')
+        params['recorder'].update(foxglove_host=foxglove[0], foxglove_port=int(foxglove[1]))
     env = child_environment()
     out = log_stream if log_stream is not None else sys.stderr
     result = LaunchResult(bag)
@@ -137,8 +146,11 @@ def launch(scenario: Scenario, bag: Path, *, overwrite: bool = False, record: bo
             plant = procs['plant']
             deadline = time.monotonic() + limit
             while plant.poll() is None:
+                # A recorder that exits 0 has closed a complete bag (the plant finished and is
+                # only slow to exit, e.g. on a loaded machine): not an early exit.
                 early = [(n, p.returncode) for n, p in procs.items()
-                         if n != 'plant' and p.poll() is not None]
+                         if n != 'plant' and p.poll() is not None
+                         and not (n == 'recorder' and p.returncode == 0)]
                 if early:
                     name, code = early[0]
                     print(f'launcher: the {name} exited early with code {code}; stopping the '
@@ -167,6 +179,7 @@ def launch(scenario: Scenario, bag: Path, *, overwrite: bool = False, record: bo
                 if name in procs:
                     result.returncodes[name] = _stop(procs[name], 15.0)
     result.wall_seconds = time.monotonic() - started
+    step(f'run {bag.name} ({result.wall_seconds:.0f} s)')
     return result
 
 
