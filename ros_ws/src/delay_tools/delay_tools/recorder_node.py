@@ -134,6 +134,8 @@ class RecorderNode(Node):
         self.plant_done_wall: float | None = None
         self.finished: Future = Future()
         self.check: dict[str, Any] = {}
+        #: The first failed write (a full disk); nothing more is written after it.
+        self.write_error: str | None = None
         for topic in self.topics:
             if topic not in GATE_TOPICS:
                 self._subscribe(topic)
@@ -142,8 +144,7 @@ class RecorderNode(Node):
         self._done_timer = self.create_timer(0.05, self._check_done, clock=steady_clock())
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', self.qos)
         self.create_timer(1.0, self._publish_status, clock=steady_clock())
-        self.create_timer(float(gp('flush_period').value), self.writer.flush,
-                          clock=steady_clock())
+        self.create_timer(float(gp('flush_period').value), self._flush, clock=steady_clock())
         self.get_logger().info(f'recording {len(self.topics)} topics into {output}')
 
     def _subscribe(self, topic: str) -> None:
@@ -167,8 +168,30 @@ class RecorderNode(Node):
         self.subs[topic] = self.create_subscription(msg_class, topic, callback, self.qos,
                                                     raw=True)
 
+    def _write_failed(self, exc: BagError) -> None:
+        """A write failed (a full disk): say it once, stop writing, end the recording."""
+        if self.write_error is None:
+            self.write_error = str(exc)
+            self.get_logger().error(str(exc))
+        if not self.finished.done():
+            self.finished.set_result(False)
+
+    def _flush(self) -> None:
+        if self.write_error is not None:
+            return
+        try:
+            self.writer.flush()
+        except BagError as exc:
+            self._write_failed(exc)
+
     def _store(self, topic: str, data: bytes, received: int, source: int) -> None:
-        self.writer.write(topic, data, received, source)
+        if self.write_error is not None:
+            return
+        try:
+            self.writer.write(topic, data, received, source)
+        except BagError as exc:
+            self._write_failed(exc)
+            return
         self.received += 1
         if topic == '/diagnostics':
             self._on_diagnostics(data)
@@ -217,7 +240,9 @@ class RecorderNode(Node):
         counts = self.writer.message_counts
         self.check.update({'recorded_counts': counts, 'expected_ticks': self.expected_ticks})
         problems = []
-        if self.expected_ticks is None:
+        if self.write_error is not None:
+            problems.append(f'writing the bag failed: {self.write_error}')
+        elif self.expected_ticks is None:
             problems.append('the plant never reported finished (run interrupted)')
         elif self.expected_ticks < 0:
             problems.append(f"the plant stopped with an error: {self.check.get('plant_error')}")
@@ -228,17 +253,40 @@ class RecorderNode(Node):
                                     f'{self.expected_ticks} published')
         self.check['ok'] = not problems
         self.check['problems'] = problems
-        self.writer.add_metadata('delay_loop_check', {
-            k: json.dumps(v, sort_keys=True) for k, v in self.check.items()})
+        if self.write_error is None:
+            try:
+                self.writer.add_metadata('delay_loop_check', {
+                    k: json.dumps(v, sort_keys=True) for k, v in self.check.items()})
+            except BagError as exc:
+                self._write_failed(exc)
+                problems.append(f'writing the bag failed: {exc}')
+                self.check['ok'] = False
         for problem in problems:
+            if self.write_error is not None:
+                break  # already said once, in full
             self.get_logger().error(f'count check: {problem}')
         if not problems:
             self.get_logger().info(f'count check ok: {self.expected_ticks} ticks on every loop '
                                    f'topic, {sum(counts.values())} messages')
         return not problems
 
-    def close(self) -> None:
-        self.writer.close()
+    def close(self, *, commit: bool = True) -> bool:
+        """Close the bag; replace an old one (``overwrite``) only if ``commit``. False: failed."""
+        try:
+            self.writer.close(commit=commit)
+        except BagError as exc:
+            if self.write_error is None:
+                self.get_logger().error(str(exc))
+            else:
+                self.get_logger().error(
+                    f'the bag could not be closed either; recover what reached the disk with '
+                    f'`python -m delay_tools recover {self.writer.location} --out <new bag>`')
+            return False
+        if self.writer.location != self.writer.path:
+            self.get_logger().warn(
+                f'run failed: the old bag {self.writer.path} is kept; this run\'s bag is '
+                f'{self.writer.location}')
+        return True
 
 
 def drain(executor: SingleThreadedExecutor, node: RecorderNode, *, quiet: float = 0.3,
@@ -277,13 +325,14 @@ def main(args: Sequence[str] | None = None) -> int:
         return 0
 
     def finish(node: RecorderNode) -> int:
+        ok = False
         try:
             ok = node.verify()
         finally:
-            node.close()
+            closed = node.close(commit=ok)
             for executor in executors:
                 executor.shutdown()
-        return 0 if ok else 1
+        return 0 if ok and closed else 1
 
     return run_node('recorder', build, run, args=args,
                     refuse=(DelayToolsError, ParameterException, ValueError), finish=finish,

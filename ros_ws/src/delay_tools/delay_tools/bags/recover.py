@@ -17,7 +17,7 @@ from typing import Any
 from mcap.records import Channel, Message, Metadata, Schema
 
 from delay_tools.bags.reader import iter_records, mcap_files
-from delay_tools.bags.writer import BagWriter
+from delay_tools.bags.writer import BagWriter, check_replaceable
 from delay_tools.errors import BagError
 
 __all__ = ['RecoveryReport', 'recover']
@@ -51,8 +51,13 @@ def recover(bag: str | Path, output: str | Path | None = None, *,
             overwrite: bool = False) -> RecoveryReport:
     """Copy every readable message of ``bag`` (directory or .mcap) into a new bag ``output``.
 
+    ``overwrite`` replaces an existing output only when it is a bag this project wrote (see
+    :func:`delay_tools.bags.writer.check_replaceable`), atomically on success; the output may
+    never be the source bag or a directory that contains it.
+
     Raises:
-        BagError: no MCAP file, not an MCAP file at all, or the output exists.
+        BagError: no MCAP file, not an MCAP file at all, the output exists (and ``overwrite`` is
+            false, or it is not a bag of ours), or the output is or contains the source.
     """
     files = mcap_files(bag)
     if len(files) != 1:
@@ -61,6 +66,8 @@ def recover(bag: str | Path, output: str | Path | None = None, *,
     base = Path(bag)
     out = Path(output) if output else base.with_name(base.name.removesuffix('.mcap') +
                                                      '_recovered')
+    # The output may never be the source, nor a folder holding it (overwrite would empty it).
+    check_replaceable(out, protect=[base, source])
     report = RecoveryReport(source, out)
     schemas: dict[int, Schema] = {}
     topics: dict[int, str] = {}

@@ -35,7 +35,7 @@ from delay_tools.errors import BagError
 
 if TYPE_CHECKING:
     import sys
-    from collections.abc import Mapping
+    from collections.abc import Mapping, Sequence
     from types import TracebackType
     from typing import BinaryIO, Literal
 
@@ -53,6 +53,8 @@ __all__ = [
     'MANIFEST_NAME',
     'ROS_DISTRO',
     'BagWriter',
+    'check_replaceable',
+    'is_project_bag',
     'qos_yaml',
 ]
 
@@ -204,13 +206,17 @@ class BagWriter:
 
         Args:
             path: Bag directory. It must not exist, or be an empty directory.
-            overwrite: Remove an existing non-empty directory at ``path`` first.
+            overwrite: Replace an existing non-empty directory at ``path``; allowed only when it
+                is a bag this project wrote and holds nothing else (:func:`check_replaceable`).
+                The new bag is written beside it (``<path>.partial-<pid>``) and swapped in on
+                :meth:`close`, so the old bag stays intact until the new one is complete.
             chunk_size: Uncompressed MCAP chunk size that triggers a chunk write (bytes, > 0).
             compression: Chunk compression: ``zstd``, ``lz4`` or ``none``.
 
         Raises:
-            BagError: ``path`` is a file, or a non-empty directory and ``overwrite`` is false; a
-                bad ``chunk_size`` or ``compression``; the directory or file cannot be created.
+            BagError: ``path`` is a file, or a non-empty directory and ``overwrite`` is false, or
+                a directory that is not a replaceable bag; a bad ``chunk_size`` or
+                ``compression``; the directory or file cannot be created.
 
         """
         if compression not in _COMPRESSION:
@@ -224,12 +230,12 @@ class BagWriter:
         if not self.path.name:
             msg = f'Bag path {str(path)!r} has no directory name.'
             raise BagError(msg)
-        self.metapath = self.path / 'metadata.yaml'
-        self.mcap_path = self.path / f'{self.path.name}_0.mcap'
-
         if self.path.is_symlink() or (self.path.exists() and not self.path.is_dir()):
             msg = f'Bag path {str(self.path)!r} exists and is not a directory.'
             raise BagError(msg)
+        # Replacing a bag: write beside it and swap on close (the old bag survives a failure).
+        self._replaces: Path | None = None
+        self._dir = self.path
         if self.path.is_dir() and any(self.path.iterdir()):
             if not overwrite:
                 msg = (
@@ -237,11 +243,15 @@ class BagWriter:
                     'not overwriting (pass overwrite=True to replace it).'
                 )
                 raise BagError(msg)
-            try:
-                shutil.rmtree(self.path)
-            except OSError as exc:
-                msg = f'Cannot remove existing bag directory {str(self.path)!r}: {exc}'
-                raise BagError(msg) from exc
+            check_replaceable(self.path)
+            self._replaces = self.path
+            self._dir = self.path.with_name(f'{self.path.name}.partial-{os.getpid()}')
+            if self._dir.exists():
+                msg = (f'Cannot replace bag {str(self.path)!r}: the staging directory '
+                       f'{str(self._dir)!r} already exists (left by a killed run?).')
+                raise BagError(msg)
+        self.metapath = self._dir / 'metadata.yaml'
+        self.mcap_path = self._dir / f'{self.path.name}_0.mcap'
 
         self._topics: dict[str, _Topic] = {}
         self._schemas: dict[str, int] = {}
@@ -252,7 +262,7 @@ class BagWriter:
         self._closed = False
 
         try:
-            self.path.mkdir(mode=0o755, parents=True, exist_ok=True)
+            self._dir.mkdir(mode=0o755, parents=True, exist_ok=self._replaces is None)
             self._stream: BinaryIO = self.mcap_path.open('xb')
         except OSError as exc:
             msg = f'Cannot create bag {str(self.mcap_path)!r}: {exc}'
@@ -402,13 +412,17 @@ class BagWriter:
                 f'publish_time_ns={publish_time_ns!r}.'
             )
             raise BagError(msg)
-        self._mcap.add_message(
-            entry.channel_id,
-            log_time_ns,
-            data,  # type: ignore[arg-type]  # bytes-like; written with BytesIO.write
-            publish_time_ns,
-            entry.count & 0xFFFFFFFF,
-        )
+        try:
+            self._mcap.add_message(
+                entry.channel_id,
+                log_time_ns,
+                data,  # type: ignore[arg-type]  # bytes-like; written with BytesIO.write
+                publish_time_ns,
+                entry.count & 0xFFFFFFFF,
+            )
+        except OSError as exc:  # a chunk went to the disk and did not fit
+            raise _disk_error(f'Cannot write to bag {str(self.location)!r}', exc,
+                              self.location) from exc
         entry.count += 1
         self._total += 1
         # Plain comparisons: cheaper than min()/max() calls on this hot path.
@@ -441,7 +455,11 @@ class BagWriter:
             if not isinstance(key, str) or not isinstance(value, str):
                 msg = f'Metadata record {name!r}: {key!r}: {value!r} is not a str -> str entry.'
                 raise BagError(msg)
-        self._mcap.add_metadata(name, record)
+        try:
+            self._mcap.add_metadata(name, record)
+        except OSError as exc:
+            raise _disk_error(f'Cannot write to bag {str(self.location)!r}', exc,
+                              self.location) from exc
 
     def set_custom_data(self, key: str, value: str) -> None:
         """Set one ``custom_data`` entry of ``metadata.yaml`` (written on close).
@@ -471,7 +489,11 @@ class BagWriter:
 
         """
         self._check_open()
-        self._mcap.flush()
+        try:
+            self._mcap.flush()
+        except OSError as exc:
+            raise _disk_error(f'Cannot write to bag {str(self.location)!r}', exc,
+                              self.location) from exc
 
     # ------------------------------------------------------------------ closing
 
@@ -515,13 +537,26 @@ class BagWriter:
             'ros_distro': ROS_DISTRO,
         }
 
-    def close(self) -> None:
+    @property
+    def location(self) -> Path:
+        """Where the bag's files are: ``path``, or the staging directory while (or, after a
+        close with ``commit=False``, instead of) replacing an old bag."""
+        return self._dir
+
+    def close(self, *, commit: bool = True) -> None:
         """Finish the MCAP file (rosbag2 record, summary, indexes), then write metadata.yaml.
 
-        Calling it again does nothing.
+        When the bag replaces an old one (``overwrite``), a successful close with ``commit``
+        swaps it in (the old bag is removed only then); with ``commit=False`` the old bag stays
+        and the new one is left, complete, at :attr:`location`. Calling it again does nothing.
+
+        Args:
+            commit: Replace the old bag (if any) by this one.
 
         Raises:
-            BagError: The file or ``metadata.yaml`` cannot be written.
+            BagError: The file or ``metadata.yaml`` cannot be written (a full disk, say: the
+                message says so and names the file to ``recover``); the old bag, if any, is
+                then kept.
 
         """
         if self._closed:
@@ -537,14 +572,36 @@ class BagWriter:
                 self._stream.flush()
                 os.fsync(self._stream.fileno())
             finally:
-                self._stream.close()
+                with suppress(OSError):  # a full disk fails the close too: the error is above
+                    self._stream.close()
             text = _dump_yaml({'rosbag2_bagfile_information': info})
             tmp = self.metapath.with_name('metadata.yaml.tmp')
             tmp.write_text(text, encoding='utf-8')
             tmp.replace(self.metapath)
         except OSError as exc:
-            msg = f'Cannot finish bag {str(self.path)!r}: {exc}'
+            raise _disk_error(f'Cannot finish bag {str(self.location)!r}', exc,
+                              self.location) from exc
+        if commit and self._replaces is not None:
+            self._swap_in()
+
+    def _swap_in(self) -> None:
+        """Put the staged bag at ``path``: old -> ``<path>.old-<pid>``, staged -> ``path``."""
+        old = self.path.with_name(f'{self.path.name}.old-{os.getpid()}')
+        try:
+            os.rename(self.path, old)
+            try:
+                os.rename(self._dir, self.path)
+            except OSError:
+                os.rename(old, self.path)  # put the old bag back
+                raise
+        except OSError as exc:
+            msg = (f'Cannot replace bag {str(self.path)!r} by {str(self._dir)!r}: {exc}; '
+                   'the old bag is unchanged')
             raise BagError(msg) from exc
+        self._dir = self.path
+        self.metapath = self._dir / 'metadata.yaml'
+        self.mcap_path = self._dir / self.mcap_path.name
+        shutil.rmtree(old, ignore_errors=True)
 
     def __enter__(self) -> Self:
         """Return the open writer."""
@@ -561,8 +618,110 @@ class BagWriter:
             self.close()
         else:
             with suppress(BagError):  # the original exception is the one to report
-                self.close()
+                self.close(commit=False)  # a replaced bag stays: this one may be incomplete
         return False
+
+
+#: Largest metadata.yaml read to recognise a bag (bytes): the writer's are a few kB.
+_MAX_METADATA_BYTES = 1 << 20
+#: Files of a bag directory besides its storage files (written by this writer).
+_BAG_OWN_FILES = ('metadata.yaml', 'metadata.yaml.tmp')
+
+
+def _listed_files(path: Path) -> list[str] | None:
+    """The storage file names ``path/metadata.yaml`` lists, or ``None`` if it is no rosbag2 file."""
+    meta = path / 'metadata.yaml'
+    try:
+        if meta.is_symlink() or not meta.is_file() or meta.stat().st_size > _MAX_METADATA_BYTES:
+            return None
+        info = yaml.safe_load(meta.read_text(encoding='utf-8'))['rosbag2_bagfile_information']
+        names = [str(n) for n in info['relative_file_paths']]
+    except (OSError, UnicodeDecodeError, yaml.YAMLError, KeyError, TypeError):
+        return None
+    if not names or any(Path(n).name != n or n in _BAG_OWN_FILES for n in names):
+        return None
+    return names
+
+
+def _written_here(mcap_file: Path) -> bool:
+    """Whether the MCAP header names this writer as the library (``delay_tools-...``)."""
+    from mcap.reader import make_reader  # noqa: PLC0415 - only when replacing a bag
+
+    try:
+        with mcap_file.open('rb') as stream:
+            return make_reader(stream).get_header().library.startswith('delay_tools-')
+    except Exception:  # noqa: BLE001 - any unreadable header: not one of ours
+        return False
+
+
+def is_project_bag(path: str | os.PathLike[str]) -> bool:
+    """Whether ``path`` is a complete bag this project wrote, holding nothing else.
+
+    That is: a real directory (no symlink) with a rosbag2 ``metadata.yaml`` whose
+    ``relative_file_paths`` are plain file names, each an MCAP file whose header names
+    :class:`BagWriter` (``library: delay_tools-...``), and no other entry than those files and
+    ``metadata.yaml`` (a user's notes, another bag, a subdirectory: not a bag of ours).
+    """
+    path = Path(path)
+    if path.is_symlink() or not path.is_dir():
+        return False
+    names = _listed_files(path)
+    if names is None:
+        return False
+    allowed = {*names, *_BAG_OWN_FILES}
+    for entry in path.iterdir():
+        if entry.name not in allowed or entry.is_symlink() or not entry.is_file():
+            return False
+    return all((path / n).is_file() and _written_here(path / n) for n in names)
+
+
+def check_replaceable(path: str | os.PathLike[str], *, protect: Sequence[Path] = ()) -> None:
+    """Refuse to replace ``path`` unless it is absent, an empty directory or a bag we wrote.
+
+    Args:
+        path: The output that ``overwrite`` would replace.
+        protect: Paths that must survive (the source of a recover): ``path`` may be neither one
+            of them nor a directory that contains one.
+
+    Raises:
+        BagError: ``path`` is (or contains) a protected path, is not a directory, or is a
+            non-empty directory that :func:`is_project_bag` does not recognise (the message
+            says why nothing is removed).
+
+    """
+    target = Path(os.path.abspath(path))
+    for kept in protect:
+        kept_abs = Path(os.path.realpath(kept))
+        real = Path(os.path.realpath(target))
+        if real == kept_abs or real in kept_abs.parents:
+            msg = (f'Refusing to write {str(target)!r}: it is {str(kept)!r} or contains it '
+                   '(the source would be replaced); choose another output.')
+            raise BagError(msg)
+    if not target.exists() and not target.is_symlink():
+        return
+    if target.is_symlink() or not target.is_dir():
+        msg = f'Bag path {str(target)!r} exists and is not a directory; not replacing it.'
+        raise BagError(msg)
+    if not any(target.iterdir()):
+        return
+    if not is_project_bag(target):
+        msg = (f'Refusing to overwrite {str(target)!r}: it is not a bag this project wrote '
+               '(overwrite replaces only a directory holding exactly metadata.yaml and the MCAP '
+               'files of a delay_tools bag); nothing was removed. Choose another output or '
+               'remove it yourself.')
+        raise BagError(msg)
+
+
+def _disk_error(what: str, exc: OSError, location: Path) -> BagError:
+    """The one clear error of a failed write: a full disk says so and names the recovery."""
+    import errno  # noqa: PLC0415 - error path only
+
+    if exc.errno in (errno.ENOSPC, errno.EDQUOT):
+        return BagError(
+            f'{what}: the disk is full ({exc.strerror}). The messages written so far are in '
+            f'{str(location)!r}; free some space (or pick another disk) and run '
+            f'`python -m delay_tools recover {location} --out <new bag>` to make them readable.')
+    return BagError(f'{what}: {exc}')
 
 
 def _qos_list(topic: str, text: str) -> list[object]:

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from delay_tools.bags.writer import check_replaceable
 from delay_tools.errors import ScenarioError
 from delay_tools.launch.domains import ensure_domain_id
 from delay_tools.launch.parameters import node_parameters, scenario_manifest, write_params_file
@@ -98,6 +99,60 @@ def _stop(proc: subprocess.Popen, timeout: float) -> int | None:
     return proc.returncode
 
 
+#: Wall seconds the plant may take to exit after the recorder closed a complete bag (its
+#: publishers wait up to 2 s each for the last acknowledgements).
+PLANT_EXIT_GRACE = 30.0
+#: Wall seconds the recorder may take to close the bag after the plant exited with 0.
+RECORDER_CLOSE_TIMEOUT = 30.0
+
+
+def _supervise(procs: dict[str, subprocess.Popen], limit: float) -> str:
+    """Wait for the run's end by the shutdown protocol; the failure ('' = none).
+
+    The protocol, in order: (1) the plant finishes its last tick and reports ``finished`` on
+    /diagnostics; (2) the recorder, once every tick is recorded, checks the counts, closes the
+    bag and exits (0 = complete and checked, so its exit says the plant is done); (3) the plant
+    exits once its last samples are acknowledged; (4) the launcher then stops the relay(s) and
+    the controller. Steps (2) and (3) happen in either order: a recorder that exits 0 before the
+    plant has exited is the normal end, not an early exit. Failures: any other node exiting
+    before the plant, the recorder exiting non-zero, the plant not exiting within
+    :data:`PLANT_EXIT_GRACE` s after a complete bag, or ``limit`` s passing.
+    """
+    plant = procs['plant']
+    recorder = procs.get('recorder')
+    deadline = time.monotonic() + limit
+    recorder_done_at: float | None = None
+    while plant.poll() is None:
+        now = time.monotonic()
+        for name, proc in procs.items():
+            if name == 'plant' or proc.poll() is None:
+                continue
+            if proc is recorder and proc.returncode == 0:
+                if recorder_done_at is None:
+                    recorder_done_at = now  # (2) before (3): wait for the plant to exit
+                continue
+            print(f'launcher: the {name} exited early with code {proc.returncode}; stopping '
+                  'the run', file=sys.stderr)
+            return f'{name} exited early with code {proc.returncode}'
+        if recorder_done_at is not None and now - recorder_done_at > PLANT_EXIT_GRACE:
+            print(f'launcher: the recorder closed the bag but the plant did not exit within '
+                  f'{PLANT_EXIT_GRACE:.0f} s; stopping it', file=sys.stderr)
+            return f'the plant did not exit within {PLANT_EXIT_GRACE:.0f} s of the bag closing'
+        if now > deadline:
+            print(f'launcher: the plant did not finish within {limit:.0f} s; stopping',
+                  file=sys.stderr)
+            return f'the plant did not finish within {limit:.0f} s'
+        time.sleep(0.05)
+    if recorder is not None and plant.returncode == 0:
+        try:
+            recorder.wait(RECORDER_CLOSE_TIMEOUT)
+        except subprocess.TimeoutExpired:
+            print(f'launcher: the recorder did not close the bag within '
+                  f'{RECORDER_CLOSE_TIMEOUT:.0f} s', file=sys.stderr)
+            return f'the recorder did not close the bag within {RECORDER_CLOSE_TIMEOUT:.0f} s'
+    return ''
+
+
 def launch(scenario: Scenario, bag: Path, *, overwrite: bool = False, record: bool = True,
            log_stream: Any = None, timeout: float | None = None,
            manifest: dict[str, Any] | None = None, mode: str = 'lockstep') -> LaunchResult:
@@ -105,12 +160,15 @@ def launch(scenario: Scenario, bag: Path, *, overwrite: bool = False, record: bo
 
     Raises:
         ScenarioError: the bag directory exists and ``overwrite`` is false.
+        BagError: ``overwrite`` is set but the directory is not a bag this project wrote.
     """
     bag = Path(bag)
     if bag.exists() and not bag.is_dir():
         raise ScenarioError(f'output {bag} is a file, not a bag directory')
     if bag.exists() and any(bag.iterdir()) and not overwrite:
         raise ScenarioError(f'output {bag} exists; choose another --out or pass --overwrite')
+    if record and overwrite:
+        check_replaceable(bag)  # before any process starts: only a bag of ours is replaced
     bag.parent.mkdir(parents=True, exist_ok=True)
     run_manifest = scenario_manifest(scenario, mode)
     run_manifest.update(manifest or {})
@@ -134,31 +192,7 @@ def launch(scenario: Scenario, bag: Path, *, overwrite: bool = False, record: bo
                      '--params-file', str(params_file)],
                     env=env, stdout=out, stderr=out, stdin=subprocess.DEVNULL,
                     preexec_fn=_die_with_parent)
-            plant = procs['plant']
-            deadline = time.monotonic() + limit
-            while plant.poll() is None:
-                early = [(n, p.returncode) for n, p in procs.items()
-                         if n != 'plant' and p.poll() is not None]
-                if early:
-                    name, code = early[0]
-                    print(f'launcher: the {name} exited early with code {code}; stopping the '
-                          'run', file=sys.stderr)
-                    result.failed = f'{name} exited early with code {code}'
-                    break
-                if time.monotonic() > deadline:
-                    print(f'launcher: the plant did not finish within {limit:.0f} s; stopping',
-                          file=sys.stderr)
-                    result.failed = f'the plant did not finish within {limit:.0f} s'
-                    break
-                time.sleep(0.1)
-            if 'recorder' in procs:
-                recorder = procs['recorder']
-                if plant.returncode == 0:
-                    try:
-                        recorder.wait(30.0)
-                    except subprocess.TimeoutExpired:
-                        print('launcher: the recorder did not close the bag within 30 s',
-                              file=sys.stderr)
+            result.failed = _supervise(procs, limit)
         except (KeyboardInterrupt, SystemExit):
             print('launcher: interrupted, stopping every node', file=sys.stderr)
             result.failed = 'interrupted'

@@ -386,7 +386,11 @@ def test_overwrite_refused_and_allowed(tmp_path: Path) -> None:
         BagWriter(path)
     assert (path / 'run_0.mcap').read_bytes() == before  # untouched
 
-    (path / 'stray.txt').write_text('old run')
+    (path / 'stray.txt').write_text('old run')  # not a bag of ours any more: never replaced
+    with pytest.raises(BagError, match='not a bag this project wrote'):
+        BagWriter(path, overwrite=True)
+    assert (path / 'stray.txt').read_text() == 'old run'
+    (path / 'stray.txt').unlink()
     with BagWriter(path, overwrite=True) as bag:
         bag.add_topic('/clock', CLOCK)
         bag.write('/clock', clock_cdr(7), 7)
