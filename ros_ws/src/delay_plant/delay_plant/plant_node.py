@@ -17,9 +17,19 @@ into its calls.
 from __future__ import annotations
 
 import math
+import signal
 import sys
 import time
 from typing import Any, Sequence
+
+if __name__ == '__main__':
+    # Stopped while still importing (the launcher's Ctrl-C during start-up): exit quietly with
+    # 130 instead of a KeyboardInterrupt traceback; run_node puts the usual handler back.
+    def _exit_quietly(*_: object) -> None:
+        raise SystemExit(130)
+
+    _exit_quietly.startup_guard = True  # type: ignore[attr-defined]
+    signal.signal(signal.SIGINT, _exit_quietly)
 
 import numpy as np
 import rclpy
@@ -28,6 +38,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
@@ -400,7 +411,7 @@ class PlantNode(Node):
             if status.name == 'relay':
                 for kv in status.values:
                     if kv.key == 'relayed':
-                        self.protocol.relay_reported(int(kv.value))
+                        self.protocol.relay_reported(int(kv.value), time.monotonic())
 
     def _check_deadline(self) -> None:
         late = self.protocol.deadline_missed(time.monotonic())
@@ -450,10 +461,10 @@ def _run(node: PlantNode) -> int:
     try:
         # Let reliable readers acknowledge the last samples before the publishers go away.
         for pub in (node.clock_pub, node.state_pub, node.diag_pub, node.truth_pub):
-            if pub is not None:
+            if pub is not None and node.context.ok():
                 pub.wait_for_all_acked(Duration(seconds=2.0))
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+    except (KeyboardInterrupt, ExternalShutdownException, _rclpy.RCLError):
+        pass  # stopped while waiting (the context is gone): nothing left to acknowledge
     return 0 if ok else 1
 
 

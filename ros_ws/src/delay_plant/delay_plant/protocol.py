@@ -24,6 +24,10 @@ from .errors import CommandError, LockstepError, PlantError
 from .timebase import seconds_from_ns
 
 MODES = ('lockstep', 'realtime')
+#: Period of the relay's /diagnostics reports (s; relay_node publishes them at 1 Hz).
+RELAY_REPORT_PERIOD = 1.0
+#: Longest wait past a missed deadline for a relay report newer than the tick (s).
+RELAY_REPORT_GRACE = 3.0
 COMMAND_PAIRINGS = ('stamp', 'sequence')
 
 
@@ -62,6 +66,8 @@ class PlantProtocol:
         watchdog_ticks: realtime: periods the safe effort was applied.
         step_wall: realtime: monotonic wall time (s) of each period's step.
         relay_released: samples the relay reported released (its /diagnostics), None = unheard.
+        relay_heard: monotonic wall time (s) of the relay's latest report, None = unheard.
+        tick_wall: monotonic wall time (s) the awaited tick went out.
     """
 
     mode: str
@@ -83,6 +89,8 @@ class PlantProtocol:
     watchdog_ticks: int = 0
     step_wall: list[float] = field(default_factory=list)
     relay_released: int | None = None
+    relay_heard: float | None = None
+    tick_wall: float = 0.0
 
     def __post_init__(self) -> None:
         check_mode(self.mode)
@@ -105,6 +113,7 @@ class PlantProtocol:
         """Tick ``tick`` went out at monotonic wall time ``now`` (s): await its command."""
         self.published += 1
         self.awaiting = True
+        self.tick_wall = now
         self.deadline = now + self.command_timeout
 
     # -- lockstep ------------------------------------------------------------------------------
@@ -133,16 +142,34 @@ class PlantProtocol:
         self.tick += 1
 
     def deadline_missed(self, now: float) -> str | None:
-        """Lockstep: the error text when the awaited command is late at wall time ``now`` (s)."""
+        """Lockstep: the error text when the awaited command is late at wall time ``now`` (s).
+
+        Before it blames the relay, the plant waits (up to :data:`RELAY_REPORT_GRACE` s past the
+        deadline) for a relay report sent after the relay had time to release the tick (one
+        that arrived :data:`RELAY_REPORT_PERIOD` s after the tick went out): a report that is
+        merely old (a loaded machine delays the 1 Hz diagnostics) must not blame the relay for
+        a controller that died. A relay that stays silent is blamed when the grace ends.
+        """
         if not (self.awaiting and now > self.deadline):
             return None
+        released = self.relay_released
+        if (released is None or released <= self.tick) and now <= self.deadline + \
+                RELAY_REPORT_GRACE and not self._fresh_relay_report():
+            return None  # the relay looks silent, but its last report is older than the tick
         return (f'lockstep: no /joint_command for tick {self.tick} (t = '
                 f'{seconds_from_ns(self.t_ns):.6f} s) within {self.command_timeout} s: '
                 f'{self.silent_node()} is silent')
 
-    def relay_reported(self, relayed: int) -> None:
-        """The relay's diagnostics say it released ``relayed`` samples so far."""
+    def relay_reported(self, relayed: int, now: float | None = None) -> None:
+        """The relay's diagnostics say it released ``relayed`` samples so far (heard at ``now``,
+        monotonic wall s)."""
         self.relay_released = relayed
+        self.relay_heard = now
+
+    def _fresh_relay_report(self) -> bool:
+        """A relay report arrived a report period after the awaited tick went out."""
+        return self.relay_heard is not None and \
+            self.relay_heard >= self.tick_wall + RELAY_REPORT_PERIOD
 
     def silent_node(self) -> str:
         """Which node went silent on the awaited tick, from the relay's released count."""

@@ -8,6 +8,7 @@ JointState joint-name check and reorder (plant commands and controller measureme
 from __future__ import annotations
 
 import os
+import signal
 from typing import Any, Callable, Mapping, Sequence, TypeVar
 
 import rclpy
@@ -147,6 +148,8 @@ def run_node(name: str, build: Callable[[], NodeT], run: Callable[[NodeT], int] 
         The process exit code.
     """
     set_ros_environment_defaults()
+    if getattr(signal.getsignal(signal.SIGINT), 'startup_guard', False):
+        signal.signal(signal.SIGINT, signal.default_int_handler)  # imports done: Ctrl-C as usual
     rclpy.init(args=list(args) if args is not None else None, **(init_kwargs or {}))
     node: NodeT | None = None
     code = interrupted

@@ -102,7 +102,8 @@ def test_deadline_is_checked_against_the_monotonic_time_passed_in() -> None:
     p.tick_published(now=100.0)
     assert p.deadline_missed(101.0) is None
     assert p.deadline_missed(102.0) is None  # exactly at the deadline is still in time
-    late = p.deadline_missed(102.5)
+    assert p.deadline_missed(102.5) is None  # late, but the relay has not reported since
+    late = p.deadline_missed(105.5)  # the grace for a fresh relay report is over
     assert late is not None and late.startswith(
         'lockstep: no /joint_command for tick 0 (t = 0.000000 s) within 2.0 s: ')
     assert late.endswith(' is silent')
@@ -139,6 +140,47 @@ def test_timeout_names_the_controller_when_the_relay_released_the_tick() -> None
     assert late == ('lockstep: no /joint_command for tick 0 (t = 0.000000 s) within 2.0 s: the '
                     'controller (tick 0 was released on /joint_states/delayed, no /joint_command '
                     'came back) is silent')
+
+
+def test_a_stale_relay_report_does_not_blame_the_relay_for_a_dead_controller() -> None:
+    """The race of issue 12: the controller dies at tick 5; the relay's last 1 Hz report (heard
+    before the tick went out) still says 5 released. The plant waits for a report newer than
+    the tick instead of blaming the relay, and names the controller once it comes."""
+    p = lockstep(last_ticks=10, command_timeout=2.0)
+    for k in range(5):
+        p.tick_published(now=100.0)
+        p.accept(k * MS)
+        p.advance()
+    p.relay_reported(5, now=99.9)  # heard before tick 5 went out: says nothing about tick 5
+    p.tick_published(now=100.0)
+    assert p.deadline_missed(102.5) is None  # late; the relay's word on tick 5 is not in yet
+    p.relay_reported(5, now=100.4)  # still too soon after the tick to count against the relay
+    assert p.deadline_missed(103.0) is None
+    p.relay_reported(6, now=103.1)  # the loaded relay's late report: tick 5 was released
+    late = p.deadline_missed(103.2)
+    assert late is not None and 'the controller (tick 5 was released' in late
+
+
+@pytest.mark.parametrize(('heard', 'now', 'blamed'), [
+    (101.2, 102.5, True),   # a report a period after the tick still says 5: the relay is behind
+    (99.0, 104.9, False),   # only an old report, within the grace: wait
+    (99.0, 105.1, True),    # the grace is over and the relay never reported again: the relay
+    (None, 105.1, True),    # never heard at all
+])
+def test_the_relay_is_blamed_on_a_fresh_report_or_when_the_grace_ends(
+        heard: float | None, now: float, blamed: bool) -> None:
+    p = lockstep(last_ticks=10, command_timeout=2.0)
+    for k in range(5):
+        p.tick_published(now=100.0)
+        p.accept(k * MS)
+        p.advance()
+    p.tick_published(now=100.0)
+    if heard is not None:
+        p.relay_reported(5, now=heard)
+    late = p.deadline_missed(now)
+    assert (late is not None) == blamed
+    if blamed:
+        assert late is not None and 'the relay (' in late
 
 
 def test_timeout_behind_a_command_relay_names_both_candidates() -> None:

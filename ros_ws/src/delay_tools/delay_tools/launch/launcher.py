@@ -88,9 +88,14 @@ def _die_with_parent() -> None:
 
 
 def _stop(proc: subprocess.Popen, timeout: float) -> int | None:
-    """SIGINT ``proc``, wait ``timeout`` s, then kill it; its exit code."""
+    """SIGTERM ``proc``, wait ``timeout`` s, then kill it; its exit code.
+
+    SIGTERM, not SIGINT: before ``rclpy.init`` a process still importing ends at once without a
+    KeyboardInterrupt traceback; after it rclpy (and the recorder's own handler) treat it as
+    Ctrl-C: a clean shutdown.
+    """
     if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(signal.SIGTERM)
         try:
             proc.wait(timeout)
         except subprocess.TimeoutExpired:
