@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import signal
+import threading
 from typing import Any, Callable, Mapping, Sequence, TypeVar
 
 import rclpy
@@ -17,6 +18,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
 from rclpy.executors import ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -137,8 +139,9 @@ def run_node(name: str, build: Callable[[], NodeT], run: Callable[[NodeT], int] 
     """The body of every node's ``main()``: init, build, run, and always clean up.
 
     Sets the ROS environment defaults, ``rclpy.init(args=args, **init_kwargs)``, builds the node
-    and calls ``run(node)`` for the exit code. Ctrl-C and an external shutdown end quietly with
-    ``interrupted`` (unless ``finish`` decides). An exception of a ``refuse`` type raised by
+    and calls ``run(node)`` for the exit code. Ctrl-C, SIGTERM and an external shutdown (also
+    the RCLError of a context they invalidated mid-call) end quietly with ``interrupted``
+    (unless ``finish`` decides); clean-up is not interrupted by another Ctrl-C. An exception of a ``refuse`` type raised by
     ``build`` (and by ``run`` too when ``refuse_while_running``) is logged on the ``name`` logger
     as "refusing to start: ..." and gives exit code 2. Finally ``finish(node)`` (its non-None
     result replaces the code, except after a refusal), ``node.destroy_node()`` and
@@ -165,17 +168,30 @@ def run_node(name: str, build: Callable[[], NodeT], run: Callable[[NodeT], int] 
             code = run(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except _rclpy.RCLError:
+        if rclpy.ok():
+            raise
+        # SIGINT/SIGTERM shut the context down while rclpy was inside a call (a wait set, a
+        # publish, wait_for_all_acked): that is a stop, not a crash.
     except refused_running as exc:
         refused = True
         rclpy.logging.get_logger(name).error(f'refusing to start: {exc}')
     finally:
-        if node is not None:
-            try:
-                if finish is not None:
-                    result = finish(node)
-                    if result is not None:
-                        code = result
-            finally:
-                node.destroy_node()
-        rclpy.try_shutdown()
+        # Clean-up runs to the end: a second Ctrl-C meanwhile would leave a traceback and a
+        # half-destroyed node (SIGINT is ignored until it is done, then put back).
+        main_thread = threading.current_thread() is threading.main_thread()
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main_thread else None
+        try:
+            if node is not None:
+                try:
+                    if finish is not None:
+                        result = finish(node)
+                        if result is not None:
+                            code = result
+                finally:
+                    node.destroy_node()
+            rclpy.try_shutdown()
+        finally:
+            if main_thread:
+                signal.signal(signal.SIGINT, previous)
     return 2 if refused else code
