@@ -121,7 +121,7 @@ class RecorderNode(Node):
         if str(gp('mode').value) == 'realtime':
             self.tick_topics = GATE_TOPICS
         self.writer = BagWriter(output, overwrite=bool(gp('overwrite').value))
-        self.manifest = {**base_manifest(), **extra,
+        self.manifest = {**base_manifest(), **extra, 'recorded_by': 'delay_tools.recorder_node',
                          'ros_domain_id': os.environ.get('ROS_DOMAIN_ID', '0'),
                          'ros_automatic_discovery_range':
                              os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE', '')}

@@ -13,7 +13,7 @@ The rules (also in every analysis result under ``rules``):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -24,7 +24,7 @@ from delay_tools.errors import BagError
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike
 
-    from delay_tools.bags.signals import RunSignals
+    from delay_tools.bags.signals import JointStateSeries, RunSignals
 
 __all__ = [
     'COMMAND',
@@ -39,6 +39,7 @@ __all__ = [
     'match_stamps',
     'parse_window',
     'tracking_error',
+    'usable_samples',
 ]
 
 FloatArray = NDArray[np.float64]
@@ -141,6 +142,10 @@ class Run:
     command: FloatArray
     log_time_ns: NDArray[np.int64]
     duplicate_stamps: int = 0
+    #: topic -> reason -> samples left out as malformed (:func:`usable_samples`).
+    rejected: dict[str, dict[str, int]] = field(default_factory=dict)
+    #: topic -> its joint names, for the loop topics whose names repeat a joint.
+    duplicate_names: dict[str, tuple[str, ...]] = field(default_factory=dict)
 
     @property
     def dt(self) -> float | None:
@@ -187,6 +192,58 @@ def _on_stamps(stamps: NDArray[np.int64], other_stamps: NDArray[np.int64],
     return out, hit
 
 
+#: Reasons a sample is left out (the keys of ``Run.rejected``).
+WRONG_LENGTH = 'wrong-length arrays'
+OUTSIDE_RUN = 'stamps outside the run'
+
+
+def usable_samples(series: JointStateSeries) -> tuple[NDArray[np.bool_], dict[str, int]]:
+    """Which messages of a JointState topic are data: not malformed, not stamped outside the run.
+
+    A message is malformed when an array has neither n entries nor none
+    (``series.wrong_length``); a stamp is outside the run when it lies farther than the run's
+    length (message count x median stamp step) from the topic's median stamp -- a forged or
+    corrupt stamp such as 2**31 s in a run of seconds.
+
+    Returns:
+        ``keep`` (N,) bool and the count left out per reason.
+    """
+    stamps = series.stamp_ns
+    n = len(stamps)
+    wrong = series.wrong_length if len(series.wrong_length) == n else np.zeros(n, dtype=bool)
+    keep = ~wrong
+    outside = np.zeros(n, dtype=bool)
+    good = stamps[keep]
+    steps = np.diff(np.unique(good))
+    if len(steps) > 1 and (step := float(np.median(steps))) > 0:
+        centre = float(np.median(good))
+        outside = keep & (np.abs(stamps.astype(np.float64) - centre) > len(good) * step)
+        keep &= ~outside
+    return keep, {WRONG_LENGTH: int(wrong.sum()), OUTSIDE_RUN: int(outside.sum())}
+
+
+def _only_usable(series: JointStateSeries | None, topic: str,
+                 rejected: dict[str, dict[str, int]],
+                 duplicate_names: dict[str, tuple[str, ...]]) -> JointStateSeries | None:
+    """``series`` without its malformed samples (counted into ``rejected``); ``None`` for a
+    reference or command topic whose joint names repeat (recorded in ``duplicate_names``)."""
+    if series is None:
+        return None
+    if series.duplicate_names:  # which value is whose? not read at all (flagged instead)
+        duplicate_names[topic] = series.names
+        if topic != STATES:
+            return None
+    keep, counts = usable_samples(series)
+    if any(counts.values()):
+        rejected[topic] = {k: v for k, v in counts.items() if v}
+    if keep.all():
+        return series
+    return replace(series, stamp_ns=series.stamp_ns[keep], log_time_ns=series.log_time_ns[keep],
+                   publish_time_ns=series.publish_time_ns[keep],
+                   position=series.position[keep], velocity=series.velocity[keep],
+                   effort=series.effort[keep], wrong_length=series.wrong_length[keep])
+
+
 def align(signals: RunSignals) -> Run:
     """Align ``/reference`` and ``/joint_command`` on the ``/joint_states`` ticks.
 
@@ -194,7 +251,9 @@ def align(signals: RunSignals) -> Run:
         BagError: The bag has no ``/joint_states`` topic, or ``/reference`` lacks a joint.
 
     """
-    states = signals.series.get(STATES)
+    rejected: dict[str, dict[str, int]] = {}
+    duplicate_names: dict[str, tuple[str, ...]] = {}
+    states = _only_usable(signals.series.get(STATES), STATES, rejected, duplicate_names)
     if states is None:
         msg = f'{signals.path}: bag has no {STATES} (sensor_msgs/JointState) topic'
         raise BagError(msg)
@@ -210,7 +269,8 @@ def align(signals: RunSignals) -> Run:
         keep = order[uniq]
         stamps = stamps[keep]
     position = states.position[keep]
-    reference = signals.series.get(REFERENCE)
+    reference = _only_usable(signals.series.get(REFERENCE), REFERENCE, rejected,
+                             duplicate_names)
     ref = {key: np.full((len(stamps), n), np.nan) for key in ('position', 'velocity', 'effort')}
     has_ref = np.zeros(len(stamps), dtype=bool)
     if reference is not None:
@@ -223,7 +283,8 @@ def align(signals: RunSignals) -> Run:
         for key in ref:
             ref[key], has_ref = _on_stamps(stamps, reference.stamp_ns,
                                            getattr(reference, key)[:, cols], n)
-    command_series = signals.series.get(COMMAND)
+    command_series = _only_usable(signals.series.get(COMMAND), COMMAND, rejected,
+                                  duplicate_names)
     command = np.full((len(stamps), n), np.nan)
     if command_series is not None and set(names) <= set(command_series.names):
         cols = [command_series.names.index(j) for j in names]
@@ -235,4 +296,5 @@ def align(signals: RunSignals) -> Run:
                reference_position=ref['position'], reference_velocity=ref['velocity'],
                reference_acceleration=ref['effort'], has_reference=has_ref,
                error=tracking_error(position, ref['position']), command=command,
-               log_time_ns=states.log_time_ns[keep], duplicate_stamps=duplicates)
+               log_time_ns=states.log_time_ns[keep], duplicate_stamps=duplicates,
+               rejected=rejected, duplicate_names=duplicate_names)

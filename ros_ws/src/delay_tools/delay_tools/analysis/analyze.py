@@ -36,6 +36,7 @@ from delay_tools.analysis.metrics import (
     joint_metrics,
     stability_verdict,
 )
+from delay_tools.analysis.validity import VALIDITY_RULE, run_validity
 from delay_tools.bags.signals import RunSignals, load_signals
 from delay_tools.jsonable import jsonable
 
@@ -52,6 +53,7 @@ __all__ = [
     'Window',
     'analyze',
     'analyze_bag',
+    'judged',
     'json_ready',
     'parse_window',
 ]
@@ -74,6 +76,7 @@ RULES = {
              'first release; dropped = due but never released; p50/p95 numpy linear',
     'delay_wall': 'wall clock (recorder receive times): receipt = delayed copy minus original, '
                   'hop = delayed message minus the same tick\'s /joint_states',
+    'validity': VALIDITY_RULE,
     'stall': 'a tick whose /joint_states arrived > max(10 x median gap, 5 ms) wall time after '
              'the previous one',
 }
@@ -144,7 +147,8 @@ def analyze(signals: RunSignals, *, windows: Sequence[Window] = (),
         'joints': joint_metrics(run, None, effort_limit=limits, **options),
         'delay': channel.stats if channel is not None else empty_delay,
         'loop': loop_facts(signals, run),
-        'verdict': stability_verdict(run, None, **verdict_options),
+        'verdict': judged(stability_verdict(run, None, **verdict_options),
+                          run_validity(signals, run)),
         'windows': [],
         'manifest': manifest,
         'options': {**verdict_options, 'growth_floor': DEFAULT_GROWTH_FLOOR},
@@ -162,6 +166,27 @@ def analyze(signals: RunSignals, *, windows: Sequence[Window] = (),
             'verdict': stability_verdict(run, window, **verdict_options),
         })
     return Analysis(signals, run, channel, summary)
+
+
+def judged(stability: dict[str, Any], validity: dict[str, Any]) -> dict[str, Any]:
+    """The run's verdict: the stability verdict, unless the run cannot be judged.
+
+    Args:
+        stability: From :func:`~delay_tools.analysis.metrics.stability_verdict`.
+        validity: From :func:`~delay_tools.analysis.validity.run_validity`.
+
+    Returns:
+        ``stability`` itself (plus ``validity``) when ``validity`` has no verdict; else a copy
+        whose ``verdict`` is ``invalid``/``incomplete`` and whose ``reason`` is why, with the
+        stability verdict kept under ``stability_verdict`` (and its reason under
+        ``stability_reason``) for reference.
+    """
+    out = {**stability, 'validity': validity}
+    if validity['verdict'] is None:
+        return out
+    out.update(verdict=validity['verdict'], reason=validity['reason'],
+               stability_verdict=stability['verdict'], stability_reason=stability['reason'])
+    return out
 
 
 def analyze_bag(path: str | Path, *, windows: Sequence[Window] = (),

@@ -87,6 +87,14 @@ class JointStateSeries:
     position: FloatArray
     velocity: FloatArray
     effort: FloatArray
+    #: (N,) true where a message's position, velocity or effort array had neither n entries
+    #: nor none (a malformed message: its field is NaN here, flagged, never read as data).
+    wrong_length: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, dtype=bool))
+
+    @property
+    def duplicate_names(self) -> bool:
+        """The joint names repeat a joint (the messages cannot say which value is whose)."""
+        return len(set(self.names)) != len(self.names)
 
 
 @dataclass
@@ -236,6 +244,8 @@ class _TopicAcc:
             'seq': batch.seq[idx], 'log': batch.log[idx], 'pub': batch.pub[idx],
             'stamp': sec * 1_000_000_000 + nsec,
         }
+        part['wrong_length'] = np.full(len(idx), any(
+            count not in (0, n) for _, count in layout.arrays), dtype=bool)
         for key, (at, count) in zip(('position', 'velocity', 'effort'), layout.arrays):
             if count == n and n:
                 block = np.ascontiguousarray(mat[:, at:at + 8 * n])
@@ -444,7 +454,8 @@ def _assemble(path: Path, sink: _Sink, metadata: dict[str, dict[str, str]], stor
             series[topic] = JointStateSeries(
                 names=acc.names or (), stamp_ns=data['stamp'], log_time_ns=data['log'],
                 publish_time_ns=data['pub'], position=data['position'].reshape(-1, n),
-                velocity=data['velocity'].reshape(-1, n), effort=data['effort'].reshape(-1, n))
+                velocity=data['velocity'].reshape(-1, n), effort=data['effort'].reshape(-1, n),
+                wrong_length=data['wrong_length'])
         elif acc.msgtype == CLOCK:
             data = acc.ordered()
             if data and (clock is None or topic == '/clock'):

@@ -22,6 +22,10 @@ from delay_tools.launch.launcher import check_scenario, child_environment, defau
 from delay_tools.loop.scenario import Scenario, default_scenario, override_scenario
 
 
+#: Verdicts of a run the analysis cannot judge (:mod:`delay_tools.analysis.validity`): exit 1.
+UNJUDGEABLE = ('invalid', 'incomplete')
+
+
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     """The ``run`` subcommand's parser."""
     p = sub.add_parser('run', help='run one experiment through the ROS graph and record it',
@@ -62,7 +66,11 @@ def _write_report(bag: Path) -> tuple[str, dict | None]:
 
 
 def main(argv: Sequence[str] | None, *, parser: argparse.ArgumentParser) -> int:
-    """``python -m delay_tools run``: see ``--help``. Exit 0 ok, 1 a node failed, 2 bad input."""
+    """``python -m delay_tools run``: see ``--help``.
+
+    Exit 0 ok (also for an ``unstable`` verdict), 1 a node failed or the analysis finds the run
+    ``invalid``/``incomplete``, 2 bad input.
+    """
     from delay_tools.analysis.summary import format_summary, summarize
     args = parser.parse_args(argv)
     # SIGTERM (a CI job's stop, `kill`) stops the nodes like Ctrl-C instead of orphaning them.
@@ -102,4 +110,9 @@ def main(argv: Sequence[str] | None, *, parser: argparse.ArgumentParser) -> int:
             verdict = summary['verdict'] or {}
             print(f"verdict: {verdict.get('verdict')} ({verdict.get('reason')})")
             print(f"report: {summary['report']}")
+    judged = (summary.get('verdict') or {}).get('verdict')
+    if judged in UNJUDGEABLE:
+        # The nodes exited cleanly, but the bag cannot vouch for the run: not a success.
+        print(f"run: the run is {judged}: {summary['verdict'].get('reason')}", file=sys.stderr)
+        return 1
     return 0
