@@ -141,11 +141,11 @@ def run_node(name: str, build: Callable[[], NodeT], run: Callable[[NodeT], int] 
     Sets the ROS environment defaults, ``rclpy.init(args=args, **init_kwargs)``, builds the node
     and calls ``run(node)`` for the exit code. Ctrl-C, SIGTERM and an external shutdown (also
     the RCLError of a context they invalidated mid-call) end quietly with ``interrupted``
-    (unless ``finish`` decides); clean-up is not interrupted by another Ctrl-C. An exception of a ``refuse`` type raised by
-    ``build`` (and by ``run`` too when ``refuse_while_running``) is logged on the ``name`` logger
-    as "refusing to start: ..." and gives exit code 2. Finally ``finish(node)`` (its non-None
-    result replaces the code, except after a refusal), ``node.destroy_node()`` and
-    ``rclpy.try_shutdown()``.
+    (unless ``finish`` decides); clean-up is not interrupted by another Ctrl-C. An exception of
+    a ``refuse`` type raised by ``build`` (and by ``run`` too when ``refuse_while_running``) is
+    logged on the ``name`` logger as "refusing to start: ..." and gives exit code 2. Finally
+    ``finish(node)`` (its non-None result replaces the code, except after a refusal),
+    ``node.destroy_node()`` and ``rclpy.try_shutdown()``.
 
     Returns:
         The process exit code.

@@ -21,7 +21,6 @@ from delay_tools.errors import DelayToolsError
 from delay_tools.launch.launcher import check_scenario, child_environment, default_bag_path, launch
 from delay_tools.loop.scenario import Scenario, default_scenario, override_scenario
 
-
 #: Verdicts of a run the analysis cannot judge (:mod:`delay_tools.analysis.validity`): exit 1.
 UNJUDGEABLE = ('invalid', 'incomplete')
 
