@@ -635,10 +635,14 @@ def _listed_files(path: Path) -> list[str] | None:
         if meta.is_symlink() or not meta.is_file() or meta.stat().st_size > _MAX_METADATA_BYTES:
             return None
         info = yaml.safe_load(meta.read_text(encoding='utf-8'))['rosbag2_bagfile_information']
-        names = [str(n) for n in info['relative_file_paths']]
+        names = info['relative_file_paths']
     except (OSError, UnicodeDecodeError, yaml.YAMLError, KeyError, TypeError):
         return None
-    if not names or any(Path(n).name != n or n in _BAG_OWN_FILES for n in names):
+    # Plain strings only (never str() of whatever the YAML built: aliases can nest deeply).
+    if not isinstance(names, list) or not 0 < len(names) <= 10_000 or \
+            not all(isinstance(n, str) for n in names):
+        return None
+    if any(Path(n).name != n or n in _BAG_OWN_FILES for n in names):
         return None
     return names
 
