@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -81,11 +81,14 @@ def _coriolis_terms(p: Arm2DofParams, s2: float, w1: float, w2: float) -> tuple[
     return h * w2 * w1 + h * (w1 + w2) * w2, -h * w1 * w1
 
 
-def _gravity_terms(p: Arm2DofParams, q1: float, q2: float) -> tuple[float, float]:
-    """g(q) = dU/dq for U = sum m_i g0^T p_i (both in-plane components of g0), N m."""
+def _gravity_terms(p: Arm2DofParams, q1: Any, q2: Any, xp: Any = math) -> tuple[Any, Any]:
+    """g(q) = dU/dq for U = sum m_i g0^T p_i (both in-plane components of g0), N m.
+
+    ``xp`` is the math namespace (``math`` for floats, ``numpy`` for arrays of scenarios).
+    """
     g, gx = p.g0[1], p.g0[0]
-    c1, s1 = math.cos(q1), math.sin(q1)
-    c12, s12 = math.cos(q1 + q2), math.sin(q1 + q2)
+    c1, s1 = xp.cos(q1), xp.sin(q1)
+    c12, s12 = xp.cos(q1 + q2), xp.sin(q1 + q2)
     g2 = p.m2 * p.lc2 * (g * c12 - gx * s12)
     g1 = (p.m1 * p.lc1 + p.m2 * p.l1) * (g * c1 - gx * s1) + g2
     return g1, g2
@@ -112,6 +115,19 @@ def gravity_torque(params: Arm2DofParams, q: ArrayLike) -> FloatArray:
     return np.array(_gravity_terms(params, float(q[0]), float(q[1])))
 
 
+def inverse_dynamics_terms(params: Arm2DofParams, q1: Any, q2: Any, w1: Any, w2: Any, a1: Any,
+                           a2: Any, *, xp: Any = math) -> tuple[Any, Any]:
+    """(tau1, tau2) = M(q) qdd + C(q, qd) qd + g(q) per component, N m: the one formula.
+
+    The arguments are floats (``xp=math``) or equal-shape arrays over scenarios (``xp=numpy``,
+    the batched simulator); both give the same numbers, operation for operation.
+    """
+    m11, m12, m22 = _mass_terms(params, xp.cos(q2))
+    c1, c2 = _coriolis_terms(params, xp.sin(q2), w1, w2)
+    g1, g2 = _gravity_terms(params, q1, q2, xp)
+    return m11 * a1 + m12 * a2 + c1 + g1, m12 * a1 + m22 * a2 + c2 + g2
+
+
 def inverse_dynamics(
     params: Arm2DofParams, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike
 ) -> FloatArray:
@@ -119,10 +135,7 @@ def inverse_dynamics(
     q1, q2 = float(q[0]), float(q[1])  # type: ignore[index, arg-type]
     w1, w2 = float(qd[0]), float(qd[1])  # type: ignore[index, arg-type]
     a1, a2 = float(qdd[0]), float(qdd[1])  # type: ignore[index, arg-type]
-    m11, m12, m22 = _mass_terms(params, math.cos(q2))
-    c1, c2 = _coriolis_terms(params, math.sin(q2), w1, w2)
-    g1, g2 = _gravity_terms(params, q1, q2)
-    return np.array([m11 * a1 + m12 * a2 + c1 + g1, m12 * a1 + m22 * a2 + c2 + g2])
+    return np.array(inverse_dynamics_terms(params, q1, q2, w1, w2, a1, a2))
 
 
 def forward_dynamics(
@@ -158,12 +171,22 @@ def state_derivative_scalar_tail(w1: float, w2: float, m11: float, m12: float, m
 
 def state_derivative_list(params: Arm2DofParams, x: list[float], tau: FloatArray) -> list[float]:
     """:func:`state_derivative` on a list state, returning a list (the integrator's scalar path)."""
+    return state_derivative_components(params, x, (float(tau[0]), float(tau[1])))
+
+
+def state_derivative_components(params: Arm2DofParams, x: list[Any], tau: tuple[Any, Any], *,
+                                xp: Any = math) -> list[Any]:
+    """dx/dt as a list [qd1, qd2, qdd1, qdd2] of state components: the one formula.
+
+    ``x`` = [q1, q2, qd1, qd2] and ``tau`` = (tau1, tau2) are floats (``xp=math``) or equal-shape
+    arrays over scenarios (``xp=numpy``, the batched simulator), with identical arithmetic.
+    """
     q1, q2, w1, w2 = x
-    m11, m12, m22 = _mass_terms(params, math.cos(q2))
-    c1, c2 = _coriolis_terms(params, math.sin(q2), w1, w2)
-    g1, g2 = _gravity_terms(params, q1, q2)
-    r1 = float(tau[0]) - c1 - g1
-    r2 = float(tau[1]) - c2 - g2
+    m11, m12, m22 = _mass_terms(params, xp.cos(q2))
+    c1, c2 = _coriolis_terms(params, xp.sin(q2), w1, w2)
+    g1, g2 = _gravity_terms(params, q1, q2, xp)
+    r1 = tau[0] - c1 - g1
+    r2 = tau[1] - c2 - g2
     return state_derivative_scalar_tail(w1, w2, m11, m12, m22, r1, r2, m11 * m22 - m12 * m12)
 
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Callable
+from typing import Any, Callable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -63,7 +63,17 @@ def rk4_step(
 
 def _rk4_scalar(f: Callable, t: float, x: NDArray[np.float64], u: NDArray[np.float64], h: float,
                 substeps: int) -> NDArray[np.float64]:
-    state = [float(v) for v in x]
+    return np.array(rk4_components(f, t, [float(v) for v in x], u, h, substeps))
+
+
+def rk4_components(f: Callable, t: float, state: list[Any], u: Any, h: float,
+                   substeps: int) -> list[Any]:
+    """RK4 over ``substeps`` steps of ``h`` on a state given as a list of components: the one
+    RK4 formula of the scalar path.
+
+    The components are floats (one plant) or equal-shape arrays (the batched simulator: one
+    entry per scenario); ``f(t, state, u)`` returns the derivative as a list of the same kind.
+    """
     half = 0.5 * h
     sixth = h / 6.0
     for i in range(substeps):
@@ -74,4 +84,4 @@ def _rk4_scalar(f: Callable, t: float, x: NDArray[np.float64], u: NDArray[np.flo
         k4 = f(time + h, [a + h * b for a, b in zip(state, k3)], u)
         state = [a + sixth * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
                  for a, b1, b2, b3, b4 in zip(state, k1, k2, k3, k4)]
-    return np.array(state)
+    return state

@@ -24,7 +24,7 @@ from ..errors import LawError
 from ..references import reference_from_params
 from .base import Command, FloatArray, Measurement, ReferenceFn, gain_vector
 
-__all__ = ['ComputedTorqueLaw', 'ReferenceTime', 'build']
+__all__ = ['ComputedTorqueLaw', 'ReferenceTime', 'build', 'commanded_acceleration']
 
 #: Where the computed-torque law evaluates the reference it compares the measurement with.
 #: ``now``: q_r(t) - the standard controller, unaware of the delay; ``stamp``: q_r(t - d) at the
@@ -60,10 +60,20 @@ class ComputedTorqueLaw:
         ref_err = ref_now if self.reference_time == 'now' else \
             self.reference(ns_to_s(measurement.stamp_ns))
         q, qd = measurement.position, measurement.velocity
-        qdd_cmd = ref_now.acceleration + self.kd * (ref_err.velocity - qd) + \
-            self.kp * (ref_err.position - q)
+        qdd_cmd = commanded_acceleration(ref_now.acceleration, ref_err.position, ref_err.velocity,
+                                         q, qd, self.kp, self.kd)
         effort = arm2dof.inverse_dynamics(self.params, q, qd, qdd_cmd)
         return Command(effort=effort, reference=ref_now)
+
+
+def commanded_acceleration(qdd_r: Any, q_r: Any, qd_r: Any, q: Any, qd: Any, kp: Any,
+                           kd: Any) -> Any:
+    """qdd_r(t) + kd (qd_r(t*) - qd) + kp (q_r(t*) - q), rad/s^2: the law's one PD formula.
+
+    Arrays of shape (n,) (the node, the simulator) or (N, n) over scenarios (the batched
+    simulator), broadcasting; the same operations in the same order either way.
+    """
+    return qdd_r + kd * (qd_r - qd) + kp * (q_r - q)
 
 
 def build(model: Arm2DofPlant, params: Mapping[str, Any]) -> ComputedTorqueLaw:
