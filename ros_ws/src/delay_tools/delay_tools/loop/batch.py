@@ -1,0 +1,252 @@
+"""Batched offline simulator: N scenarios stepped at once, numpy over the scenario axis.
+
+It calls the very same formulas as the plant node, the controller node and
+:func:`delay_tools.loop.simulator.simulate` - the arm's dynamics
+(:func:`delay_plant.arm2dof.state_derivative_components`,
+:func:`~delay_plant.arm2dof.inverse_dynamics_terms`), the RK4 stages
+(:func:`delay_plant.integrator.rk4_components`) and the computed-torque PD
+(:func:`delay_controller.laws.computed_torque.commanded_acceleration`) - with the math namespace
+``numpy`` instead of ``math``, so each scenario's trajectory equals the single-scenario one (the
+tests check 1e-12; on this machine it is bit for bit).
+
+What is batched (:func:`unbatchable_reason` says why anything else is not): the ``arm2dof`` plant
+with the ``computed_torque`` law (either ``reference_time``, any reference), a constant delay
+without dropout (the channel then draws nothing that matters), no sensor noise, no command relay,
+no gains file. Within one batch, scenarios may differ in delay, gains (``kp``/``kd``), initial
+state and effort limit; scenarios that differ in anything else go to separate groups. The delay
+line of a constant delay is a ring buffer of ``ceil(d / period) + 1`` samples per scenario, so the
+simulator's state is O(N x delay steps); the recorded signals are O(N x ticks).
+
+A scenario whose effort becomes non-finite stops where :func:`simulate` raises
+:class:`~delay_plant.errors.CommandError`: its ``diverged_at`` tick is set and its signals after
+it are NaN.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from delay_controller.laws.computed_torque import ComputedTorqueLaw, commanded_acceleration
+from delay_controller.registry import make_law
+from delay_plant import arm2dof
+from delay_plant.integrator import rk4_components
+from delay_plant.models import Arm2DofPlant, make_model
+from delay_plant.plant import PlantStepper, ns_to_s
+from delay_tools.loop.scenario import Scenario
+from delay_tools.loop.simulator import SimulationResult
+
+__all__ = ['BATCH_LAWS', 'BatchResult', 'batch_groups', 'simulate_batch', 'unbatchable_reason']
+
+FloatArray = NDArray[np.float64]
+
+#: The laws the batched simulator steps (the rest fall back to :func:`simulate`).
+BATCH_LAWS = ('computed_torque',)
+#: Scenario fields that may differ inside one batch.
+_PER_SCENARIO = ('delay', 'initial_position', 'initial_velocity', 'effort_limit')
+_PER_SCENARIO_PARAMS = ('kp', 'kd')
+
+
+def unbatchable_reason(scenario: Scenario) -> str | None:
+    """Why ``scenario`` cannot run in the batched simulator, or None if it can."""
+    if scenario.model != 'arm2dof':
+        return f'model {scenario.model} is not batched'
+    if scenario.controller not in BATCH_LAWS:
+        return f'law {scenario.controller} is not batched'
+    if scenario.gains_file:
+        return 'a gains file is not batched'
+    if scenario.command_delay > 0:
+        return 'a command relay is not batched'
+    channel = scenario.channel_model()
+    if channel.kind != 'constant':
+        return f'channel {channel.kind} is not batched'
+    if channel.dropout != 'none':
+        return f'dropout {channel.dropout} is not batched'
+    if scenario.noise_model().kind != 'none':
+        return 'sensor noise is not batched'
+    return None
+
+
+def _group_key(scenario: Scenario) -> str:
+    data = scenario.to_dict()
+    for name in _PER_SCENARIO:
+        data.pop(name)
+    data['channel'] = {k: v for k, v in data['channel'].items() if k != 'seed'}
+    data['controller_params'] = {k: v for k, v in data['controller_params'].items()
+                                 if k not in _PER_SCENARIO_PARAMS}
+    return json.dumps(data, sort_keys=True, default=str)
+
+
+def batch_groups(scenarios: Sequence[Scenario]) -> list[list[int]]:
+    """Indices of ``scenarios`` (all batchable) grouped by what one batch must share."""
+    groups: dict[str, list[int]] = {}
+    for i, scenario in enumerate(scenarios):
+        groups.setdefault(_group_key(scenario), []).append(i)
+    return list(groups.values())
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    """The signals of N scenarios, time-major: (K, N, n) arrays, K = ticks + 1, n joints.
+
+    ``position`` (no noise: also the true position), ``velocity``, ``applied_effort``,
+    ``command``; ``delayed_index`` (K, N) the tick whose sample the relay released at each tick;
+    ``reference_*`` (K, n) shared by the batch; ``diverged_at`` (N,) the tick at which the
+    effort became non-finite, -1 if never.
+    """
+
+    joint_names: tuple[str, ...]
+    stamp_ns: NDArray[np.int64]
+    position: FloatArray
+    velocity: FloatArray
+    applied_effort: FloatArray
+    command: FloatArray
+    delayed_index: NDArray[np.int64]
+    reference_position: FloatArray
+    reference_velocity: FloatArray
+    reference_acceleration: FloatArray
+    diverged_at: NDArray[np.int64]
+
+    def __len__(self) -> int:
+        return int(self.diverged_at.shape[0])
+
+    def result(self, i: int) -> SimulationResult:
+        """Scenario ``i`` as the single-scenario simulator's :class:`SimulationResult`.
+
+        Raises:
+            ValueError: scenario ``i`` diverged (the single-scenario simulator raises there).
+        """
+        if self.diverged_at[i] >= 0:
+            raise ValueError(f'scenario {i} diverged at tick {int(self.diverged_at[i])}')
+        position = np.ascontiguousarray(self.position[:, i])
+        velocity = np.ascontiguousarray(self.velocity[:, i])
+        index = self.delayed_index[:, i]
+        return SimulationResult(
+            joint_names=self.joint_names, stamp_ns=self.stamp_ns.copy(), position=position,
+            true_position=position.copy(), velocity=velocity,
+            applied_effort=np.ascontiguousarray(self.applied_effort[:, i]),
+            delayed_stamp_ns=self.stamp_ns[index], delayed_position=position[index],
+            delayed_velocity=velocity[index],
+            command=np.ascontiguousarray(self.command[:, i]),
+            reference_position=self.reference_position.copy(),
+            reference_velocity=self.reference_velocity.copy(),
+            reference_acceleration=self.reference_acceleration.copy())
+
+
+def _law(scenario: Scenario) -> ComputedTorqueLaw:
+    law_model = make_model(scenario.model, scenario.law_model_params)
+    law = make_law(scenario.controller, law_model, dict(scenario.controller_params))
+    assert isinstance(law, ComputedTorqueLaw)
+    return law
+
+
+def simulate_batch(scenarios: Sequence[Scenario], *, record: bool = True) -> BatchResult:
+    """Run ``scenarios`` (one group of :func:`batch_groups`) as one batch.
+
+    Args:
+        scenarios: batchable scenarios sharing everything but delay, kp/kd, initial state and
+            effort limit.
+        record: keep every tick's signals (False: only the last tick's, for benchmarks).
+
+    Raises:
+        ValueError: a scenario is not batchable, or they do not share one group.
+    """
+    if not scenarios:
+        raise ValueError('simulate_batch needs at least one scenario')
+    for s in scenarios:
+        reason = unbatchable_reason(s)
+        if reason is not None:
+            raise ValueError(f'scenario not batchable: {reason}')
+    if len(batch_groups(scenarios)) != 1:
+        raise ValueError('scenarios differ in more than delay, kp/kd, initial state and '
+                         'effort limit: split them with batch_groups()')
+    first = scenarios[0]
+    model = make_model(first.model, first.model_params)
+    assert isinstance(model, Arm2DofPlant)
+    stepper = PlantStepper.create(model, rate_hz=first.rate_hz, substeps=first.substeps,
+                                  effort_limit=first.effort_limit)
+    laws = [_law(s) for s in scenarios]
+    law = laws[0]
+    n_sc = len(scenarios)
+    n = stepper.n_joints
+    kp = np.stack([lw.kp for lw in laws])
+    kd = np.stack([lw.kd for lw in laws])
+    limit = np.stack([PlantStepper.create(model, rate_hz=s.rate_hz,
+                                          effort_limit=s.effort_limit).effort_limit
+                      for s in scenarios])
+    period = stepper.period_ns
+    lag = np.array([-(-s.delay_ns // period) for s in scenarios], dtype=np.int64)
+    ring = int(lag.max()) + 1
+    cols = np.arange(n_sc)
+    state = []
+    for s in scenarios:
+        x = np.concatenate((np.asarray(s.initial_position, dtype=np.float64),
+                            np.asarray(s.initial_velocity, dtype=np.float64)))
+        if x.shape != (2 * n,):
+            raise ValueError(f'initial_position/initial_velocity must have {n} entries each')
+        state.append(x)
+    x0 = np.stack(state)
+    q1, q2, w1, w2 = (np.ascontiguousarray(x0[:, c]) for c in range(4))
+    steps = first.ticks
+    rows = steps + 1
+    stamps = np.arange(rows, dtype=np.int64) * period
+    refs = [law.reference(ns_to_s(int(t))) for t in stamps]
+    ref_q = np.array([r.position for r in refs])
+    ref_w = np.array([r.velocity for r in refs])
+    ref_a = np.array([r.acceleration for r in refs])
+    keep = rows if record else 1
+    out = {name: np.full((keep, n_sc, n), np.nan) for name in (
+        'position', 'velocity', 'applied_effort', 'command')}
+    delayed_index = np.zeros((keep, n_sc), dtype=np.int64)
+    hist_q = np.zeros((ring, n_sc, n))
+    hist_w = np.zeros((ring, n_sc, n))
+    applied = np.zeros((n_sc, n))
+    diverged = np.full(n_sc, -1, dtype=np.int64)
+    plant_params = model.params
+    law_params = law.params
+    stamp_error = law.reference_time == 'stamp'
+    h = ns_to_s(period) / stepper.substeps
+
+    def derivative(t: float, x: list[Any], u: Any) -> list[Any]:
+        return arm2dof.state_derivative_components(plant_params, x, u, xp=np)
+
+    for k in range(rows):
+        slot = k % ring
+        q = np.stack((q1, q2), axis=1)
+        w = np.stack((w1, w2), axis=1)
+        hist_q[slot] = q
+        hist_w[slot] = w
+        j = np.maximum(k - lag, 0)
+        qd = hist_q[j % ring, cols]
+        wd = hist_w[j % ring, cols]
+        if stamp_error:
+            qdd = commanded_acceleration(ref_a[k], ref_q[j], ref_w[j], qd, wd, kp, kd)
+        else:
+            qdd = commanded_acceleration(ref_a[k], ref_q[k], ref_w[k], qd, wd, kp, kd)
+        u1, u2 = arm2dof.inverse_dynamics_terms(law_params, qd[:, 0], qd[:, 1], wd[:, 0],
+                                                wd[:, 1], qdd[:, 0], qdd[:, 1], xp=np)
+        command = np.stack((u1, u2), axis=1)
+        r = k if record else 0
+        out['position'][r] = q
+        out['velocity'][r] = w
+        out['applied_effort'][r] = applied
+        out['command'][r] = command
+        delayed_index[r] = j
+        if k < steps:
+            bad = ~np.isfinite(command).all(axis=1) & (diverged < 0)
+            if bad.any():
+                diverged[bad] = k
+            applied = np.minimum(np.maximum(command, -limit), limit)
+            q1, q2, w1, w2 = rk4_components(derivative, ns_to_s(k * period), [q1, q2, w1, w2],
+                                            (applied[:, 0], applied[:, 1]), h, stepper.substeps)
+    for i in np.flatnonzero(diverged >= 0):
+        for name in out:
+            out[name][diverged[i] + 1:, i] = np.nan
+    return BatchResult(joint_names=tuple(model.joint_names), stamp_ns=stamps if record else
+                       stamps[-1:], delayed_index=delayed_index, reference_position=ref_q,
+                       reference_velocity=ref_w, reference_acceleration=ref_a,
+                       diverged_at=diverged, **out)
