@@ -51,3 +51,7 @@ class ArgumentProblem(DelayToolsError, ValueError):
 #: escapes a computation is a failure or a bug and is not disguised as one.
 ARGUMENT_ERRORS: tuple[type[Exception], ...] = (
     ArgumentProblem, LmiArgumentError, JensenLmiError, DdeError, DesignError, ScenarioError)
+
+
+class SweepError(DelayToolsError, ValueError):
+    """A sweep's grid, options or output directory is unusable."""

@@ -8,6 +8,7 @@ from typing import Sequence
 
 from delay_tools.cli import run as run_command
 from delay_tools.cli import sim as sim_command
+from delay_tools.cli import sweep as sweep_command
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -17,6 +18,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     sub = parser.add_subparsers(dest='command', required=True)
     run_p = run_command.add_parser(sub)
     sim_command.add_parser(sub)
+    sweep_command.add_parser(sub)
     bench_p = sub.add_parser('bench', help='benchmark: graph steps/s vs the transport floor',
                              description='Measure lockstep steps/s in-process and multi-process, '
                              'a bare three-hop ping-pong (the floor), and the offline simulator.')
@@ -72,6 +74,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.command == 'sim':
         return sim_command.main(args)
+    if args.command == 'sweep':
+        return sweep_command.main(args)
     if args.command in ('analyze', 'compare'):
         from delay_tools.cli.analyze import main as analysis_main
         return analysis_main(args)

@@ -1,0 +1,94 @@
+"""``python -m delay_tools sweep``: a grid of scenarios (stability maps, Monte Carlo)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from delay_tools.cli.options import CONTROLLER_CHOICES, MODEL_CHOICES, add_channel_arguments, channel_options
+from delay_tools.errors import DelayToolsError
+from delay_tools.loop.scenario import Scenario, default_scenario, override_scenario
+from delay_tools.sweep.score import METRICS
+
+
+def _grid(text: str) -> tuple[str, str]:
+    return ('grid', text)
+
+
+def _zip(text: str) -> tuple[str, str]:
+    return ('zip', text)
+
+
+def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """The ``sweep`` subcommand's parser."""
+    p = sub.add_parser(
+        'sweep', help='run a grid of scenarios offline (batched): stability maps, Monte Carlo',
+        description='Sweep scenario keys over a grid with the batched simulator; each point is '
+        'scored by the analysis (metrics, stability verdict). Writes DIR/points.parquet, '
+        'DIR/summary.json and, for 2-D grids, DIR/map.png.')
+    p.add_argument('--scenario', help='scenario YAML (default: the default experiment)')
+    p.add_argument('--duration', type=float, help='simulated time, s')
+    p.add_argument('--delay', type=float, help='measurement delay d, s')
+    p.add_argument('--controller', choices=CONTROLLER_CHOICES, help='control law')
+    p.add_argument('--model', choices=MODEL_CHOICES, help='plant model')
+    p.add_argument('--gains', help='gains file the law takes its gains from')
+    add_channel_arguments(p)
+    p.add_argument('--grid', action='append', dest='axes', default=[], type=_grid, metavar='KEY=a:b:step|v1,v2',
+                   help='a grid axis over a scenario key (delay s, kp 1/s^2, kd 1/s, wn rad/s '
+                   '(kp = wn^2, kd = 2 wn), jitter, drop_probability, model_params.KEY, '
+                   'controller_model_params.KEY, ...); several make a product')
+    p.add_argument('--zip', action='append', dest='axes', type=_zip, metavar='KEY=v1,v2',
+                   help='pair KEY value by value with the previous --grid')
+    p.add_argument('--seeds', type=int, default=1,
+                   help='rows per point over channel/noise seeds 0..N-1 (Monte Carlo; default 1)')
+    p.add_argument('--metric', default='final_max_error', choices=METRICS,
+                   help='metric summarised and mapped (worst joint; default final_max_error)')
+    p.add_argument('--out', default='runs/sweep', help='output directory (default runs/sweep)')
+    p.add_argument('--json', action='store_true', help='print one JSON object')
+    p.add_argument('--resume', action='store_true', help='continue the sweep DIR holds')
+    p.add_argument('--scheduler', metavar='ADDRESS',
+                   help='Dask scheduler (tcp://HOST:8786): run the batches on that cluster')
+    p.add_argument('--workers', type=int, help='local processes (default: CPU count)')
+    p.add_argument('--chunk', type=int, default=256, help='scenarios per batch (default 256)')
+    p.add_argument('--through-ros', type=int, default=0, metavar='N',
+                   help='re-run N sampled points through the ROS graph (lockstep) and report '
+                   'their largest deviation from the batch result')
+    return p
+
+
+def main(args: argparse.Namespace) -> int:
+    """``python -m delay_tools sweep``: see ``--help``. Exit 0 ok, 2 bad input, 1 failure."""
+    from delay_tools.sweep.engine import run_sweep
+    from delay_tools.sweep.grid import parse_axis
+    from delay_tools.sweep.report import finish
+    try:
+        scenario = Scenario.from_yaml(args.scenario) if args.scenario else default_scenario()
+        scenario = override_scenario(
+            scenario, duration=args.duration, delay=args.delay, channel=channel_options(args),
+            command_delay=args.command_delay, controller=args.controller, model=args.model,
+            gains_file=args.gains)
+        # --grid and --zip share one list in command-line order: a --zip pairs with the axis
+        # given just before it.
+        axes = [parse_axis(text, zipped=kind == 'zip') for kind, text in args.axes]
+        if not axes:
+            raise ValueError('give at least one --grid KEY=...')
+        outcome = run_sweep(scenario, axes, Path(args.out), seeds=args.seeds,
+                            metric=args.metric, resume=args.resume, scheduler=args.scheduler,
+                            workers=args.workers, chunk=args.chunk)
+        report = finish(outcome, scenario, through_ros=args.through_ros)
+    except (DelayToolsError, ValueError) as exc:
+        print(f'sweep: {exc}', file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps(report, sort_keys=True, default=str))
+    else:
+        print(f"sweep: {report['points']} points ({report['rows']} rows), {report['stable']} "
+              f"stable, engine {report['engine']}, {report['seconds']:.2f} s, "
+              f"{report['scenario_steps_per_second']:.3g} scenario-steps/s -> {report['out']}")
+        for line in report['boundary']:
+            print(f"  {line['params']}: max stable delay {line['max_stable_delay']}")
+        if report.get('through_ros'):
+            print(f"  through ROS: {report['through_ros']}")
+    return 0 if not report.get('through_ros', {}).get('failed') else 1

@@ -1,0 +1,1 @@
+"""Parameter sweeps: grid expansion, the batch/process/Dask engines, scoring, the sweep's files."""
