@@ -35,7 +35,8 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument('--model', choices=MODEL_CHOICES, help='plant model')
     p.add_argument('--gains', help='gains file the law takes its gains from')
     add_channel_arguments(p)
-    p.add_argument('--grid', action='append', dest='axes', default=[], type=_grid, metavar='KEY=a:b:step|v1,v2',
+    p.add_argument('--grid', action='append', dest='axes', default=[], type=_grid,
+                   metavar='KEY=a:b:step|v1,v2',
                    help='a grid axis over a scenario key (delay s, kp 1/s^2, kd 1/s, wn rad/s '
                    '(kp = wn^2, kd = 2 wn), jitter, drop_probability, model_params.KEY, '
                    'controller_model_params.KEY, ...); several make a product')

@@ -60,7 +60,7 @@ def plan_rows(base: Scenario, axes: Sequence[Axis], *, seeds: int = 1) -> list[R
     """
     if seeds < 1:
         raise SweepError(f'--seeds must be >= 1, got {seeds}')
-    rows = []
+    rows: list[Row] = []
     for point in expand(axes):
         for seed in (range(seeds) if seeds > 1 else [None]):
             scenario = apply_point(base, point, seed=seed)
@@ -196,7 +196,8 @@ def _execute(chunks: list[list[Row]], engine: str, workers: int, scheduler: str 
             for future in as_completed(futures):
                 done(futures[future], future.result())
         return
-    from distributed import Client, as_completed as dask_completed
+    from distributed import Client
+    from distributed import as_completed as dask_completed
     with Client(scheduler) as client:
         keys = [chunk_key(c) for c in chunks]
         futures = client.map(run_chunk, payloads, key=keys, retries=5, pure=False)
