@@ -22,6 +22,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     bench_p = sub.add_parser('bench', help='benchmark: graph steps/s vs the transport floor',
                              description='Measure lockstep steps/s in-process and multi-process, '
                              'a bare three-hop ping-pong (the floor), and the offline simulator.')
+    bench_p.add_argument('suite', nargs='?', default='graph', choices=('graph', 'sweep'),
+                         help='graph (default): the graph cases; sweep: the batched simulator '
+                         'and the sweep engines on the 40 x 40 delay x wn map')
+    bench_p.add_argument('--size', type=int, help='sweep: grid points per axis (40)')
+    bench_p.add_argument('--duration', type=float, help='sweep: simulated time per point, s (10)')
+    bench_p.add_argument('--no-dask', action='store_true', help='sweep: skip the Dask cluster')
     bench_p.add_argument('--steps', type=int, default=3000, help='ticks per measurement')
     bench_p.add_argument('--repeats', type=int, default=3, help='repetitions (medians reported)')
     bench_p.add_argument('--json', action='store_true', help='print one JSON object')
@@ -99,6 +105,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command == 'recover':
         from delay_tools.cli.recover import recover_main
         return recover_main(args)
+    if args.command == 'bench' and args.suite == 'sweep':
+        from delay_tools.bench.sweep import sweep_bench_main
+        return sweep_bench_main(args)
     if args.command == 'bench':
         from delay_tools.bench.graph import bench_main
         return bench_main(args)
