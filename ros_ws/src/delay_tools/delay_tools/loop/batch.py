@@ -199,50 +199,59 @@ def simulate_batch(scenarios: Sequence[Scenario], *, record: bool = True) -> Bat
     ref_w = np.array([r.velocity for r in refs])
     ref_a = np.array([r.acceleration for r in refs])
     keep = rows if record else 1
-    out = {name: np.full((keep, n_sc, n), np.nan) for name in (
+    # component-major while stepping (contiguous writes), (K, N, n) views at the end
+    rec = {name: np.full((n, keep, n_sc), np.nan) for name in (
         'position', 'velocity', 'applied_effort', 'command')}
     delayed_index = np.zeros((keep, n_sc), dtype=np.int64)
-    hist_q = np.zeros((ring, n_sc, n))
-    hist_w = np.zeros((ring, n_sc, n))
-    applied = np.zeros((n_sc, n))
+    hist = np.zeros((2 * n, ring * n_sc))  # ring buffer of [q1, q2, w1, w2] per scenario
+    ap1 = np.zeros(n_sc)
+    ap2 = np.zeros(n_sc)
     diverged = np.full(n_sc, -1, dtype=np.int64)
     plant_params = model.params
     law_params = law.params
     stamp_error = law.reference_time == 'stamp'
     h = ns_to_s(period) / stepper.substeps
+    kp1, kp2 = (np.ascontiguousarray(kp[:, c]) for c in range(2))
+    kd1, kd2 = (np.ascontiguousarray(kd[:, c]) for c in range(2))
+    lim1, lim2 = (np.ascontiguousarray(limit[:, c]) for c in range(2))
+    same_lag = bool((lag == lag[0]).all())
 
     def derivative(t: float, x: list[Any], u: Any) -> list[Any]:
         return arm2dof.state_derivative_components(plant_params, x, u, xp=np)
 
     for k in range(rows):
         slot = k % ring
-        q = np.stack((q1, q2), axis=1)
-        w = np.stack((w1, w2), axis=1)
-        hist_q[slot] = q
-        hist_w[slot] = w
+        for c, comp in enumerate((q1, q2, w1, w2)):
+            hist[c, slot * n_sc:(slot + 1) * n_sc] = comp
         j = np.maximum(k - lag, 0)
-        qd = hist_q[j % ring, cols]
-        wd = hist_w[j % ring, cols]
-        if stamp_error:
-            qdd = commanded_acceleration(ref_a[k], ref_q[j], ref_w[j], qd, wd, kp, kd)
+        if same_lag:
+            src = int(j[0]) % ring
+            qd1, qd2, wd1, wd2 = (hist[c, src * n_sc:(src + 1) * n_sc] for c in range(4))
         else:
-            qdd = commanded_acceleration(ref_a[k], ref_q[k], ref_w[k], qd, wd, kp, kd)
-        u1, u2 = arm2dof.inverse_dynamics_terms(law_params, qd[:, 0], qd[:, 1], wd[:, 0],
-                                                wd[:, 1], qdd[:, 0], qdd[:, 1], xp=np)
-        command = np.stack((u1, u2), axis=1)
+            flat = (j % ring) * n_sc + cols
+            qd1, qd2, wd1, wd2 = (np.take(hist[c], flat) for c in range(4))
+        if stamp_error:
+            r1q, r2q, r1w, r2w = ref_q[j, 0], ref_q[j, 1], ref_w[j, 0], ref_w[j, 1]
+        else:
+            r1q, r2q, r1w, r2w = ref_q[k, 0], ref_q[k, 1], ref_w[k, 0], ref_w[k, 1]
+        a1 = commanded_acceleration(ref_a[k, 0], r1q, r1w, qd1, wd1, kp1, kd1)
+        a2 = commanded_acceleration(ref_a[k, 1], r2q, r2w, qd2, wd2, kp2, kd2)
+        u1, u2 = arm2dof.inverse_dynamics_terms(law_params, qd1, qd2, wd1, wd2, a1, a2, xp=np)
         r = k if record else 0
-        out['position'][r] = q
-        out['velocity'][r] = w
-        out['applied_effort'][r] = applied
-        out['command'][r] = command
+        for arr, a_, b_ in ((rec['position'], q1, q2), (rec['velocity'], w1, w2),
+                            (rec['applied_effort'], ap1, ap2), (rec['command'], u1, u2)):
+            arr[0, r] = a_
+            arr[1, r] = b_
         delayed_index[r] = j
         if k < steps:
-            bad = ~np.isfinite(command).all(axis=1) & (diverged < 0)
-            if bad.any():
+            if not np.isfinite(u1 + u2).all():
+                bad = ~(np.isfinite(u1) & np.isfinite(u2)) & (diverged < 0)
                 diverged[bad] = k
-            applied = np.minimum(np.maximum(command, -limit), limit)
+            ap1 = np.minimum(np.maximum(u1, -lim1), lim1)
+            ap2 = np.minimum(np.maximum(u2, -lim2), lim2)
             q1, q2, w1, w2 = rk4_components(derivative, ns_to_s(k * period), [q1, q2, w1, w2],
-                                            (applied[:, 0], applied[:, 1]), h, stepper.substeps)
+                                            (ap1, ap2), h, stepper.substeps)
+    out = {name: arr.transpose(1, 2, 0) for name, arr in rec.items()}
     for i in np.flatnonzero(diverged >= 0):
         for name in out:
             out[name][diverged[i] + 1:, i] = np.nan
