@@ -5,6 +5,7 @@ delay x wn map of computed torque, and the map's boundary against the exact line
 from __future__ import annotations
 
 import json
+import os
 import statistics
 import tempfile
 import time
@@ -35,21 +36,31 @@ def sweep_bench(*, size: int = 40, duration: float = 10.0, repeats: int = 1,
     out: dict[str, Any] = {'grid': f'{size} x {size} (delay x wn)', 'duration_s': duration,
                            'scenario_steps': size * size * (base.ticks + 1)}
     one = base.replace(duration=min(duration, 2.0))
-    times = []
+    times, cpu = [], []
     for _ in range(repeats):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         simulate(one)
         times.append(time.perf_counter() - t)
+        cpu.append(time.process_time() - c)
     out['single_steps_per_s'] = (one.ticks + 1) / statistics.median(times)
+    out['single_steps_per_cpu_s'] = (one.ticks + 1) / statistics.median(cpu)
     scenarios = [apply_point(one, {'delay': 0.02 + 0.38 * i / (size * size),
                                    'wn': 1.0 + 11.0 * (i % size) / size})
                  for i in range(size * size)]
-    times = []
+    times, cpu = [], []
     for _ in range(repeats):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         simulate_batch(scenarios, record=False)
         times.append(time.perf_counter() - t)
-    out['batch_core_steps_per_s'] = len(scenarios) * (one.ticks + 1) / statistics.median(times)
+        cpu.append(time.process_time() - c)
+    steps = len(scenarios) * (one.ticks + 1)
+    out['batch_core_steps_per_s'] = steps / statistics.median(times)
+    out['batch_core_steps_per_cpu_s'] = steps / statistics.median(cpu)
+    t, c = time.perf_counter(), time.process_time()
+    simulate_batch(scenarios, record=True)
+    out['batch_recorded_steps_per_s'] = steps / (time.perf_counter() - t)
+    out['batch_recorded_steps_per_cpu_s'] = steps / (time.process_time() - c)
+    out['load_average'] = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmp:
         runs = []
         for r in range(repeats):
@@ -78,11 +89,19 @@ def sweep_bench(*, size: int = 40, duration: float = 10.0, repeats: int = 1,
         wn = float(line['params']['wn'])
         exact = computed_torque_margin(wn * wn, 2.0 * wn)
         found = line['max_stable_delay']
-        # the grid brackets the margin within one step when found <= margin < found + step
-        gap = abs((found if found is not None else 0.0) - exact)
+        top, low = max(axes[0].values), min(axes[0].values)
+        # agreement: |found - exact| <= one step; a margin beyond the grid's largest delay
+        # agrees when every grid delay is stable, one below its smallest when none is
+        if exact > top:
+            gap = 0.0 if found == top else abs((found or 0.0) - top)
+        elif exact < low:
+            gap = 0.0 if found is None else abs(found - exact)
+        else:
+            gap = abs((found if found is not None else low - step) - exact)
         worst = max(worst, gap)
         within += gap <= step + 1e-12
-        rows.append({'wn': wn, 'max_stable_delay': found, 'exact_margin': exact})
+        rows.append({'wn': wn, 'max_stable_delay': found, 'exact_margin': exact,
+                     'gap': gap})
     out.update(delay_step=step, boundary_within_one_step=f'{within}/{len(rows)}',
                boundary_worst_gap_s=worst, boundary=rows)
     return out
@@ -97,7 +116,9 @@ def sweep_bench_main(args: Any) -> int:
     if args.json:
         print(json.dumps(result, sort_keys=True))
         return 0
-    for key in ('grid', 'scenario_steps', 'single_steps_per_s', 'batch_core_steps_per_s',
+    for key in ('grid', 'scenario_steps', 'load_average', 'single_steps_per_s',
+                'single_steps_per_cpu_s', 'batch_core_steps_per_s', 'batch_core_steps_per_cpu_s',
+                'batch_recorded_steps_per_s', 'batch_recorded_steps_per_cpu_s',
                 'sweep_local_engine', 'sweep_local_seconds', 'sweep_local_steps_per_s',
                 'sweep_dask_seconds', 'sweep_dask_steps_per_s', 'dask_over_local',
                 'dask_table_equals_local', 'delay_step', 'boundary_within_one_step',

@@ -52,7 +52,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument('--scheduler', metavar='ADDRESS',
                    help='Dask scheduler (tcp://HOST:8786): run the batches on that cluster')
     p.add_argument('--workers', type=int, help='local processes (default: CPU count)')
-    p.add_argument('--chunk', type=int, default=256, help='scenarios per batch (default 256)')
+    p.add_argument('--chunk', type=int, default=512, help='scenarios per batch at most (default 512)')
     p.add_argument('--through-ros', type=int, default=0, metavar='N',
                    help='re-run N sampled points through the ROS graph (lockstep) and report '
                    'their largest deviation from the batch result')

@@ -38,7 +38,7 @@ __all__ = ['ENGINES', 'Row', 'SweepOutcome', 'boundary', 'plan_rows', 'read_poin
 
 ENGINES = ('batch', 'processes', 'dask')
 #: Scenarios per chunk (one batch): the recorded signals are ~ 4 x 2 x 8 B x ticks per scenario.
-DEFAULT_CHUNK = 256
+DEFAULT_CHUNK = 512
 
 
 @dataclass(frozen=True)
@@ -108,14 +108,18 @@ def run_chunk(items: Sequence[tuple[str, dict[str, Any]]]) -> list[dict[str, Any
             for (key, _), s, row in zip(items, scenarios, out)]
 
 
-def _chunks(rows: Sequence[Row], size: int) -> list[list[Row]]:
-    """Rows split into chunks of at most ``size``, each inside one batch group."""
+def _chunks(rows: Sequence[Row], size: int, workers: int = 1) -> list[list[Row]]:
+    """Rows split into chunks of at most ``size``, each inside one batch group, of equal sizes
+    and (where there is enough) a multiple of ``workers`` of them per group."""
     todo = [r for r in rows if unbatchable_reason(r.scenario) is None]
     single = [r for r in rows if unbatchable_reason(r.scenario) is not None]
     chunks: list[list[Row]] = []
     for group in batch_groups([r.scenario for r in todo]):
         members = [todo[g] for g in group]
-        chunks += [members[i:i + size] for i in range(0, len(members), size)]
+        count = -(-len(members) // size)
+        count = min(len(members), -(-count // workers) * workers)
+        step = -(-len(members) // count)
+        chunks += [members[i:i + step] for i in range(0, len(members), step)]
     per = max(1, size // 64)
     chunks += [single[i:i + per] for i in range(0, len(single), per)]
     return chunks
@@ -242,7 +246,7 @@ def run_sweep(base: Scenario, axes: Sequence[Axis], out: Path, *, seeds: int = 1
     resumed = len(wanted & set(results))
     todo = [r for r in rows if r.key not in results]
     workers = workers or os.cpu_count() or 1
-    chunks = _chunks(todo, chunk)
+    chunks = _chunks(todo, chunk, 1 if scheduler else workers)
     engine = 'dask' if scheduler else ('batch' if workers == 1 or len(chunks) <= 1 else
                                        'processes')
     tick = _progress(len(rows), resumed) if progress else (lambda n, steps: None)
