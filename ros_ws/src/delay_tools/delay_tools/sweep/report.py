@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from delay_tools.errors import DelayToolsError
 from delay_tools.loop.batch import simulate_batch, unbatchable_reason
 from delay_tools.loop.scenario import Scenario
 from delay_tools.loop.simulator import SimulationResult, simulate
@@ -47,10 +48,17 @@ def check_through_ros(outcome: SweepOutcome, count: int, *, root: Path | None = 
         scenario = Scenario.from_dict(json.loads(row['scenario']))
         bag = Path(tempfile.mkdtemp(prefix=f"{row['key']}_", dir=base)) / 'bag'
         result = launch(scenario, bag, overwrite=True)
-        if not result.ok:
-            failed.append({'key': row['key'], 'reason': result.failed or str(result.returncodes)})
+        try:
+            run = align(load_signals(bag))
+        except DelayToolsError as exc:
+            failed.append({'key': row['key'], 'reason': f'{result.failed or "launch"}: {exc}'})
             continue
-        run = align(load_signals(bag))
+        # the launcher may report a node as "early" when the recorder closes a complete bag
+        # before the plant's process has exited: a bag with every tick is still compared
+        if len(run.stamp_ns) != scenario.ticks + 1:
+            failed.append({'key': row['key'], 'reason': result.failed or
+                           f'{len(run.stamp_ns)} of {scenario.ticks + 1} ticks recorded'})
+            continue
         offline, engine = _offline(scenario)
         deviation = max(float(np.max(np.abs(a - b))) for a, b in (
             (run.position, offline.position), (run.velocity, offline.velocity),
