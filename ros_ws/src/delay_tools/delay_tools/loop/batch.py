@@ -10,11 +10,19 @@ It calls the very same formulas as the plant node, the controller node and
 tests check 1e-12; on this machine it is bit for bit).
 
 What is batched (:func:`unbatchable_reason` says why anything else is not): the ``arm2dof`` plant
-with the ``computed_torque`` law (either ``reference_time``, any reference), a constant delay
-without dropout (the channel then draws nothing that matters), no sensor noise, no command relay,
-no gains file. Within one batch, scenarios may differ in delay, gains (``kp``/``kd``), initial
-state and effort limit; scenarios that differ in anything else go to separate groups. The delay
-line of a constant delay is a ring buffer of ``ceil(d / period) + 1`` samples per scenario, so the
+with the ``computed_torque`` law (either ``reference_time``, any reference), every channel model
+(constant, uniform or gamma delay, Bernoulli or Gilbert-Elliott dropout, either order policy),
+sensor noise and a command relay; not a gains file. Within one batch, scenarios may differ in
+delay, channel, noise, command delay, gains (``kp``/``kd``), initial state and effort limit;
+scenarios that differ in anything else go to separate groups.
+
+The measurement path does not depend on the state, so it is scheduled before the loop with the
+relay's and the plant's own objects: per scenario a :class:`~delay_tools.loop.channel.Channel`
+draws each sample's delay, a :class:`~delay_tools.loop.delay_line.DelayLine` (holding tick
+indices) says which sample it releases at each tick, a :class:`~delay_plant.sensor.NoiseSource`
+gives the noise, a second delay line the command relay's index. A constant delay without
+dropout, noise or command relay needs no schedule (the released sample is ``k - ceil(d / T)``,
+or the first one). The stepping keeps a ring buffer of the samples still to be released, so the
 simulator's state is O(N x delay steps); the recorded signals are O(N x ticks).
 
 A scenario whose effort becomes non-finite stops where :func:`simulate` raises
@@ -37,6 +45,9 @@ from delay_plant import arm2dof
 from delay_plant.integrator import rk4_components
 from delay_plant.models import Arm2DofPlant, make_model
 from delay_plant.plant import PlantStepper, ns_to_s
+from delay_plant.sensor import NoiseSource
+from delay_tools.loop.channel import Channel
+from delay_tools.loop.delay_line import DelayLine
 from delay_tools.loop.scenario import Scenario
 from delay_tools.loop.simulator import SimulationResult
 
@@ -47,7 +58,8 @@ FloatArray = NDArray[np.float64]
 #: The laws the batched simulator steps (the rest fall back to :func:`simulate`).
 BATCH_LAWS = ('computed_torque',)
 #: Scenario fields that may differ inside one batch.
-_PER_SCENARIO = ('delay', 'initial_position', 'initial_velocity', 'effort_limit')
+_PER_SCENARIO = ('delay', 'channel', 'noise', 'command_delay', 'initial_position',
+                 'initial_velocity', 'effort_limit')
 _PER_SCENARIO_PARAMS = ('kp', 'kd')
 
 
@@ -59,23 +71,51 @@ def unbatchable_reason(scenario: Scenario) -> str | None:
         return f'law {scenario.controller} is not batched'
     if scenario.gains_file:
         return 'a gains file is not batched'
-    if scenario.command_delay > 0:
-        return 'a command relay is not batched'
-    channel = scenario.channel_model()
-    if channel.kind != 'constant':
-        return f'channel {channel.kind} is not batched'
-    if channel.dropout != 'none':
-        return f'dropout {channel.dropout} is not batched'
-    if scenario.noise_model().kind != 'none':
-        return 'sensor noise is not batched'
+    scenario.channel_model()
+    scenario.noise_model()
     return None
+
+
+def _simple(scenario: Scenario) -> bool:
+    """A constant delay without dropout, noise or command relay: no schedule needed."""
+    channel = scenario.channel_model()
+    return (channel.kind == 'constant' and channel.dropout == 'none' and
+            scenario.command_delay == 0 and scenario.noise_model().kind == 'none')
+
+
+def _schedule(scenario: Scenario, rows: int, period: int, n: int
+              ) -> tuple[NDArray[np.int64], FloatArray | None, NDArray[np.int64] | None]:
+    """(released sample index per tick, noise (rows, n) or None, command relay index or None)
+    of one scenario, from the relay's and the sensor's own objects (module docstring)."""
+    channel_model = scenario.channel_model()
+    channel = Channel(channel_model)
+    line: DelayLine[int] = DelayLine(scenario.delay_ns, order=channel_model.order)
+    noise = NoiseSource(scenario.noise_model(), n)
+    noisy = noise.model.kind != 'none'
+    released = np.zeros(rows, dtype=np.int64)
+    values = np.zeros((rows, n)) if noisy else None
+    for k in range(rows):
+        t_ns = k * period
+        if values is not None:
+            values[k] = noise.sample(t_ns * 1e-9)
+        delay_ns = channel.draw()
+        if delay_ns is None:
+            line.note_dropped(t_ns, k)
+        else:
+            line.push(t_ns, k, delay_ns)
+        released[k] = line.release(t_ns)[1]
+    commanded = None
+    if scenario.command_delay > 0:
+        command_line: DelayLine[int] = DelayLine(int(round(scenario.command_delay * 1e9)))
+        commanded = np.array([command_line.push_and_release(k * period, k)[1]
+                              for k in range(rows)], dtype=np.int64)
+    return released, values, commanded
 
 
 def _group_key(scenario: Scenario) -> str:
     data = scenario.to_dict()
     for name in _PER_SCENARIO:
         data.pop(name)
-    data['channel'] = {k: v for k, v in data['channel'].items() if k != 'seed'}
     data['controller_params'] = {k: v for k, v in data['controller_params'].items()
                                  if k not in _PER_SCENARIO_PARAMS}
     return json.dumps(data, sort_keys=True, default=str)
@@ -93,8 +133,9 @@ def batch_groups(scenarios: Sequence[Scenario]) -> list[list[int]]:
 class BatchResult:
     """The signals of N scenarios, time-major: (K, N, n) arrays, K = ticks + 1, n joints.
 
-    ``position`` (no noise: also the true position), ``velocity``, ``applied_effort``,
-    ``command``; ``delayed_index`` (K, N) the tick whose sample the relay released at each tick;
+    ``position`` (as published: with the sensor noise), ``true_position`` (None: no scenario has
+    noise, then it is ``position``), ``velocity``, ``applied_effort``, ``command``;
+    ``delayed_index`` (K, N) the tick whose sample the relay released at each tick;
     ``reference_*`` (K, n) shared by the batch; ``diverged_at`` (N,) the tick at which the
     effort became non-finite, -1 if never.
     """
@@ -110,6 +151,7 @@ class BatchResult:
     reference_velocity: FloatArray
     reference_acceleration: FloatArray
     diverged_at: NDArray[np.int64]
+    true_position: FloatArray | None = None
 
     def __len__(self) -> int:
         return int(self.diverged_at.shape[0])
@@ -127,7 +169,8 @@ class BatchResult:
         index = self.delayed_index[:, i]
         return SimulationResult(
             joint_names=self.joint_names, stamp_ns=self.stamp_ns.copy(), position=position,
-            true_position=position.copy(), velocity=velocity,
+            true_position=position.copy() if self.true_position is None else
+            np.ascontiguousarray(self.true_position[:, i]), velocity=velocity,
             applied_effort=np.ascontiguousarray(self.applied_effort[:, i]),
             delayed_stamp_ns=self.stamp_ns[index], delayed_position=position[index],
             delayed_velocity=velocity[index],
@@ -179,9 +222,27 @@ def simulate_batch(scenarios: Sequence[Scenario], *, record: bool = True) -> Bat
                                           effort_limit=s.effort_limit).effort_limit
                       for s in scenarios])
     period = stepper.period_ns
-    lag = np.array([-(-s.delay_ns // period) for s in scenarios], dtype=np.int64)
-    ring = int(lag.max()) + 1
+    steps = first.ticks
+    rows = steps + 1
     cols = np.arange(n_sc)
+    simple = all(_simple(s) for s in scenarios)
+    ticks = np.arange(rows, dtype=np.int64)
+    noise: FloatArray | None = None
+    commanded: NDArray[np.int64] | None = None
+    if simple:
+        lag = np.array([-(-s.delay_ns // period) for s in scenarios], dtype=np.int64)
+        released = None
+        ring = int(lag.max()) + 1
+    else:
+        plans = [_schedule(s, rows, period, n) for s in scenarios]
+        released = np.stack([p[0] for p in plans], axis=1)            # (K, N)
+        ring = int((ticks[:, None] - released).max()) + 1
+        if any(p[1] is not None for p in plans):
+            noise = np.stack([p[1] if p[1] is not None else np.zeros((rows, n))
+                              for p in plans], axis=2)                 # (K, n, N)
+        if any(p[2] is not None for p in plans):
+            commanded = np.stack([p[2] if p[2] is not None else ticks for p in plans], axis=1)
+    command_ring = 1 if commanded is None else int((ticks[:, None] - commanded).max()) + 1
     state = []
     for s in scenarios:
         x = np.concatenate((np.asarray(s.initial_position, dtype=np.float64),
@@ -191,19 +252,19 @@ def simulate_batch(scenarios: Sequence[Scenario], *, record: bool = True) -> Bat
         state.append(x)
     x0 = np.stack(state)
     q1, q2, w1, w2 = (np.ascontiguousarray(x0[:, c]) for c in range(4))
-    steps = first.ticks
-    rows = steps + 1
-    stamps = np.arange(rows, dtype=np.int64) * period
+    stamps = ticks * period
     refs = [law.reference(ns_to_s(int(t))) for t in stamps]
     ref_q = np.array([r.position for r in refs])
     ref_w = np.array([r.velocity for r in refs])
     ref_a = np.array([r.acceleration for r in refs])
     keep = rows if record else 1
     # component-major while stepping (contiguous writes), (K, N, n) views at the end
-    rec = {name: np.full((n, keep, n_sc), np.nan) for name in (
-        'position', 'velocity', 'applied_effort', 'command')}
+    names = ['position', 'velocity', 'applied_effort', 'command'] + \
+        (['true_position'] if noise is not None else [])
+    rec = {name: np.full((n, keep, n_sc), np.nan) for name in names}
     delayed_index = np.zeros((keep, n_sc), dtype=np.int64)
-    hist = np.zeros((2 * n, ring * n_sc))  # ring buffer of [q1, q2, w1, w2] per scenario
+    hist = np.zeros((2 * n, ring * n_sc))  # ring buffer of measured [q1, q2, w1, w2]
+    chist = np.zeros((n, command_ring * n_sc))  # ring buffer of the commands (command relay)
     ap1 = np.zeros(n_sc)
     ap2 = np.zeros(n_sc)
     diverged = np.full(n_sc, -1, dtype=np.int64)
@@ -214,16 +275,17 @@ def simulate_batch(scenarios: Sequence[Scenario], *, record: bool = True) -> Bat
     kp1, kp2 = (np.ascontiguousarray(kp[:, c]) for c in range(2))
     kd1, kd2 = (np.ascontiguousarray(kd[:, c]) for c in range(2))
     lim1, lim2 = (np.ascontiguousarray(limit[:, c]) for c in range(2))
-    same_lag = bool((lag == lag[0]).all())
+    same_lag = simple and bool((lag == lag[0]).all())
 
     def derivative(t: float, x: list[Any], u: Any) -> list[Any]:
         return arm2dof.state_derivative_components(plant_params, x, u, xp=np)
 
     for k in range(rows):
         slot = k % ring
-        for c, comp in enumerate((q1, q2, w1, w2)):
+        m1, m2 = (q1, q2) if noise is None else (q1 + noise[k, 0], q2 + noise[k, 1])
+        for c, comp in enumerate((m1, m2, w1, w2)):
             hist[c, slot * n_sc:(slot + 1) * n_sc] = comp
-        j = np.maximum(k - lag, 0)
+        j = np.maximum(k - lag, 0) if released is None else released[k]
         if same_lag:
             src = int(j[0]) % ring
             qd1, qd2, wd1, wd2 = (hist[c, src * n_sc:(src + 1) * n_sc] for c in range(4))
@@ -238,17 +300,27 @@ def simulate_batch(scenarios: Sequence[Scenario], *, record: bool = True) -> Bat
         a2 = commanded_acceleration(ref_a[k, 1], r2q, r2w, qd2, wd2, kp2, kd2)
         u1, u2 = arm2dof.inverse_dynamics_terms(law_params, qd1, qd2, wd1, wd2, a1, a2, xp=np)
         r = k if record else 0
-        for arr, a_, b_ in ((rec['position'], q1, q2), (rec['velocity'], w1, w2),
+        for arr, a_, b_ in ((rec['position'], m1, m2), (rec['velocity'], w1, w2),
                             (rec['applied_effort'], ap1, ap2), (rec['command'], u1, u2)):
             arr[0, r] = a_
             arr[1, r] = b_
+        if noise is not None:
+            rec['true_position'][0, r] = q1
+            rec['true_position'][1, r] = q2
         delayed_index[r] = j
         if k < steps:
-            if not np.isfinite(u1 + u2).all():
-                bad = ~(np.isfinite(u1) & np.isfinite(u2)) & (diverged < 0)
+            e1, e2 = u1, u2
+            if commanded is not None:
+                cslot = k % command_ring
+                chist[0, cslot * n_sc:(cslot + 1) * n_sc] = u1
+                chist[1, cslot * n_sc:(cslot + 1) * n_sc] = u2
+                cflat = (commanded[k] % command_ring) * n_sc + cols
+                e1, e2 = np.take(chist[0], cflat), np.take(chist[1], cflat)
+            if not np.isfinite(e1 + e2).all():
+                bad = ~(np.isfinite(e1) & np.isfinite(e2)) & (diverged < 0)
                 diverged[bad] = k
-            ap1 = np.minimum(np.maximum(u1, -lim1), lim1)
-            ap2 = np.minimum(np.maximum(u2, -lim2), lim2)
+            ap1 = np.minimum(np.maximum(e1, -lim1), lim1)
+            ap2 = np.minimum(np.maximum(e2, -lim2), lim2)
             q1, q2, w1, w2 = rk4_components(derivative, ns_to_s(k * period), [q1, q2, w1, w2],
                                             (ap1, ap2), h, stepper.substeps)
     out = {name: arr.transpose(1, 2, 0) for name, arr in rec.items()}

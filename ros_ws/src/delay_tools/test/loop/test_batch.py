@@ -16,23 +16,30 @@ FIELDS = ('position', 'true_position', 'velocity', 'applied_effort', 'delayed_po
 
 def _mixed():
     base = default_scenario().replace(duration=1.5)
-    cases = [(0.0, 25.0, 10.0, 0, 'now', (0.0, 0.0), 50.0),
-             (0.05, 9.0, 6.0, 1, 'now', (0.1, -0.2), 50.0),
-             (0.1234567, 16.0, 8.0, 2, 'stamp', (0.0, 0.3), 5.0),
-             (0.2, 100.0, 20.0, 3, 'now', (0.0, 0.0), 50.0),   # unstable: delay >> margin
-             (0.0005, 36.0, 12.0, 4, 'stamp', (-0.4, 0.0), 20.0)]
+    cases = [(0.0, 25.0, 10.0, 0, 'now', (0.0, 0.0), 50.0, {}, {}, 0.0),
+             (0.05, 9.0, 6.0, 1, 'now', (0.1, -0.2), 50.0,
+              {'kind': 'uniform', 'jitter': 0.02, 'order': 'overtake'}, {}, 0.0),
+             (0.1234567, 16.0, 8.0, 2, 'stamp', (0.0, 0.3), 5.0,
+              {'kind': 'gamma', 'delay_min': 0.05, 'dropout': 'bernoulli',
+               'drop_probability': 0.2}, {'kind': 'white', 'amplitude': 0.01, 'seed': 4}, 0.0),
+             (0.2, 100.0, 20.0, 3, 'now', (0.0, 0.0), 50.0, {}, {}, 0.0),  # unstable
+             (0.0005, 36.0, 12.0, 4, 'stamp', (-0.4, 0.0), 20.0,
+              {'dropout': 'gilbert_elliott', 'p_good_to_bad': 0.1, 'p_bad_to_good': 0.3},
+              {'kind': 'chirp', 'amplitude': 0.02, 'windows': [[0.2, 1.0]]}, 0.0),
+             (0.03, 16.0, 8.0, 5, 'now', (0.0, 0.0), 50.0, {'kind': 'uniform', 'jitter': 0.01},
+              {}, 0.012)]
     return [base.replace(delay=d, initial_position=q0, effort_limit=(lim, lim),
                          controller_params={**base.controller_params, 'kp': [kp, kp + 1.0],
                                             'kd': [kd, kd], 'reference_time': rt},
-                         channel={'seed': seed})
-            for d, kp, kd, seed, rt, q0, lim in cases]
+                         channel={'seed': seed, **channel}, noise=noise, command_delay=cd)
+            for d, kp, kd, seed, rt, q0, lim, channel, noise, cd in cases]
 
 
 def test_mixed_batch_equals_single_scenario_simulator() -> None:
     scenarios = _mixed()
     # reference_time is a law parameter shared by a batch: two groups
     groups = batch_groups(scenarios)
-    assert sorted(len(g) for g in groups) == [2, 3]
+    assert sorted(len(g) for g in groups) == [2, 4]
     worst = 0.0
     for group in groups:
         batch = simulate_batch([scenarios[i] for i in group])
@@ -52,18 +59,14 @@ def test_mixed_batch_equals_single_scenario_simulator() -> None:
 def test_what_is_not_batched_says_why() -> None:
     base = default_scenario()
     assert unbatchable_reason(base) is None
-    assert 'jitter' not in (unbatchable_reason(base.replace(channel={'kind': 'uniform',
-                                                                     'jitter': 0.01})) or 'x')
-    assert unbatchable_reason(base.replace(channel={'kind': 'uniform', 'jitter': 0.01})) == \
-        'channel uniform is not batched'
-    assert unbatchable_reason(base.replace(channel={'dropout': 'bernoulli',
-                                                    'drop_probability': 0.1})) == \
-        'dropout bernoulli is not batched'
-    assert unbatchable_reason(base.replace(command_delay=0.01)) == 'a command relay is not batched'
+    assert unbatchable_reason(base.replace(channel={'kind': 'uniform', 'jitter': 0.01})) is None
     assert unbatchable_reason(base.replace(controller='pd', controller_params={})) == \
         'law pd is not batched'
+    assert unbatchable_reason(base.replace(model='motor_joints', controller='pd',
+                                           controller_params={})) == \
+        'model motor_joints is not batched'
     with pytest.raises(ValueError, match='not batchable'):
-        simulate_batch([base.replace(command_delay=0.01)])
+        simulate_batch([base.replace(controller='pd', controller_params={})])
 
 
 def test_batch_memory_is_delay_steps_not_ticks_without_recording() -> None:

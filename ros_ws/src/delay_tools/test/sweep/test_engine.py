@@ -24,8 +24,8 @@ def test_rows_carry_the_analysis_scores_and_fallbacks_equal_simulate() -> None:
                  base.replace(channel={'kind': 'uniform', 'jitter': 0.01}, delay=0.05),
                  base.replace(model='motor_joints', controller='pd', controller_params={})]
     rows = run_chunk([(str(i), s.to_dict()) for i, s in enumerate(scenarios)])
-    assert [r['engine'] for r in rows] == ['batch', 'batch', 'single', 'single']
-    assert rows[2]['fallback'] == 'channel uniform is not batched'
+    assert [r['engine'] for r in rows] == ['batch', 'batch', 'batch', 'single']
+    assert rows[3]['fallback'] == 'model motor_joints is not batched'
     for scenario, row in zip(scenarios, rows):
         run = run_from_result(simulate(scenario))
         metrics = joint_metrics(run, effort_limit=list(scenario.effort_limit))
