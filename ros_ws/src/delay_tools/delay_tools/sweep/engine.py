@@ -39,6 +39,8 @@ __all__ = ['ENGINES', 'Row', 'SweepOutcome', 'boundary', 'plan_rows', 'read_poin
 ENGINES = ('batch', 'processes', 'dask')
 #: Scenarios per chunk (one batch): the recorded signals are ~ 4 x 2 x 8 B x ticks per scenario.
 DEFAULT_CHUNK = 512
+#: Below this many scenario-steps a local sweep runs in-process (no pool start-up).
+POOL_MIN_STEPS = 4_000_000
 
 
 @dataclass(frozen=True)
@@ -247,8 +249,10 @@ def run_sweep(base: Scenario, axes: Sequence[Axis], out: Path, *, seeds: int = 1
     todo = [r for r in rows if r.key not in results]
     workers = workers or os.cpu_count() or 1
     chunks = _chunks(todo, chunk, 1 if scheduler else workers)
-    engine = 'dask' if scheduler else ('batch' if workers == 1 or len(chunks) <= 1 else
-                                       'processes')
+    total = sum(r.scenario.ticks + 1 for r in todo)
+    # a process pool pays its start-up (seconds of imports) only on large sweeps
+    engine = 'dask' if scheduler else ('batch' if workers == 1 or len(chunks) <= 1 or
+                                       total < POOL_MIN_STEPS else 'processes')
     tick = _progress(len(rows), resumed) if progress else (lambda n, steps: None)
     steps = 0
 
