@@ -38,7 +38,8 @@ def cluster():
 def test_dask_table_equals_local_and_survives_a_killed_worker(cluster, tmp_path) -> None:
     base = default_scenario().replace(duration=1.0)
     axes = [parse_axis('delay=0.02:0.20:0.02'), parse_axis('wn=3,6'),
-            parse_axis('controller=computed_torque,pd')]  # pd rows: the single path
+            parse_axis('controller=computed_torque,pd'),  # pd rows: the single path
+            parse_axis('model=arm2dof,motor_joints', zipped=True)]
     base = base.replace(channel={'kind': 'uniform', 'jitter': 0.005})
     local = run_sweep(base, axes, tmp_path / 'local', workers=1, chunk=4, progress=False)
     assert local.summary['row_engines'] == {'batch': 20, 'single': 20}

@@ -3,7 +3,9 @@ values become a :class:`~delay_tools.loop.scenario.Scenario`.
 
 Keys (what :func:`apply_point` does with ``KEY=value``):
 
-* a scenario field (``delay``, ``duration``, ``rate_hz``, ``substeps``, ``command_delay``);
+* a scenario field (``delay``, ``duration``, ``rate_hz``, ``substeps``, ``command_delay``;
+  ``controller`` and ``model``, which, like ``sim --controller``, drop the scenario's own law
+  parameters);
 * a channel field (``jitter``, ``drop_probability``, ``kind``, ... of
   :class:`~delay_tools.loop.channel.ChannelModel`), or ``channel.KEY``;
 * ``model_params.KEY`` / ``controller_model_params.KEY`` / ``noise.KEY``: an entry of that mapping;
@@ -111,7 +113,14 @@ def apply_point(scenario: Scenario, point: dict[str, Any], *, seed: int | None =
         SweepError: a value the scenario refuses.
     """
     data = scenario.to_dict()
+    for key in ('model', 'controller'):
+        if key in point and point[key] != data[key]:
+            # as override_scenario: the scenario's gains belong to its own law (and model)
+            data[key] = point[key]
+            data['controller_params'] = {}
     for key, value in point.items():
+        if key in ('model', 'controller'):
+            continue
         head, dot, tail = key.partition('.')
         if dot and head in _MAPPINGS:
             data[head] = {**(data[head] or {}), tail: value}

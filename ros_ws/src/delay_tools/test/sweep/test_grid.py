@@ -35,5 +35,7 @@ def test_keys_land_where_the_scenario_keeps_them() -> None:
     assert w.controller_params['kp'] == [9.0, 9.0] and w.controller_params['kd'] == [6.0, 6.0]
     assert scenario_hash(w) == scenario_hash(apply_point(base, {'wn': 3.0}))
     assert scenario_hash(w) != scenario_hash(s)
+    pd = apply_point(base, {'controller': 'pd', 'model': 'motor_joints', 'kp': 5.0})
+    assert (pd.controller, pd.model, pd.controller_params) == ('pd', 'motor_joints', {'kp': 5.0})
     with pytest.raises(SweepError):
         apply_point(base, {'drop_probability': 2.0})
