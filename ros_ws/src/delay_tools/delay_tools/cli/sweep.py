@@ -82,6 +82,9 @@ def main(args: argparse.Namespace) -> int:
     except (DelayToolsError, ValueError) as exc:
         print(f'sweep: {exc}', file=sys.stderr)
         return 2
+    except ImportError as exc:  # pyarrow (points.parquet) or distributed (--scheduler)
+        print(f'sweep: {exc}; install the pinned requirements.txt', file=sys.stderr)
+        return 1
     if args.json:
         print(json.dumps(report, sort_keys=True, default=str))
     else:
