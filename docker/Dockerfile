@@ -22,7 +22,8 @@ COPY --chown=1000:1000 . .
 RUN python3 -m venv --system-site-packages /home/delay/venv \
     && /home/delay/venv/bin/pip install --no-cache-dir \
        cvxpy==1.9.3 clarabel==0.11.1 scs==3.3.2 mcap==1.6.0 mcap-ros2-support==0.6.0 \
-       rosbags==0.11.9 matplotlib==3.11.2 pytest==9.2.0 pytest-timeout==2.4.0
+       rosbags==0.11.9 matplotlib==3.11.2 pytest==9.2.0 pytest-timeout==2.4.0 \
+       pyarrow==26.0.1 dask==2025.12.0 distributed==2025.12.0 tqdm==4.70.1
 
 WORKDIR /home/delay/delay_loop/ros_ws
 RUN source /opt/ros/jazzy/setup.bash && colcon build --symlink-install

@@ -12,7 +12,8 @@ x-dask: &dask
   networks: [dask]
   environment:
     OPENBLAS_NUM_THREADS: "1"
-  entrypoint: ["/home/delay/venv/bin/dask"]
+  # the workers import delay_tools from the colcon install, as the nodes do
+  entrypoint: ["/bin/bash", "-c", "source /opt/ros/jazzy/setup.bash && source ros_ws/install/setup.bash && exec /home/delay/venv/bin/dask \"$@\"", "--"]
 
 services:
   scheduler:
