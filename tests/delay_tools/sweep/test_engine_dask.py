@@ -66,8 +66,11 @@ def test_dask_table_equals_local_and_survives_a_killed_worker(cluster, tmp_path)
         time.sleep(0.02)
     nanny = next(iter(cluster.workers.values()))
     pid = nanny.process.process.pid
-    os.kill(pid, signal.SIGKILL)
+    os.kill(pid, signal.SIGKILL)  # the worker process this test's cluster started
+    parts_at_kill = len(list((out / 'parts').glob('*.parquet')))
     thread.join(300)
+    total_parts = len(list((out / 'parts').glob('*.parquet')))
+    assert parts_at_kill < total_parts  # the kill came while chunks were still to run
     assert not thread.is_alive() and not errors, errors
     killed = _table(out)
     assert len(killed) == 40 and len({r['key'] for r in killed}) == 40
