@@ -55,3 +55,7 @@ ARGUMENT_ERRORS: tuple[type[Exception], ...] = (
 
 class LiveViewError(DelayToolsError):
     """The live view (Foxglove WebSocket server) cannot start or serve (the message says why)."""
+
+
+class SweepError(DelayToolsError, ValueError):
+    """A sweep's grid, options or output directory is unusable."""

@@ -9,6 +9,7 @@ from typing import Sequence
 from delay_tools import progress
 from delay_tools.cli import run as run_command
 from delay_tools.cli import sim as sim_command
+from delay_tools.cli import sweep as sweep_command
 
 #: Commands that can take more than a few seconds: they show a progress bar on a terminal.
 LONG_COMMANDS = frozenset({'reproduce', 'experiment', 'margin', 'lmi', 'design', 'recover',
@@ -22,9 +23,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     sub = parser.add_subparsers(dest='command', required=True)
     run_p = run_command.add_parser(sub)
     sim_command.add_parser(sub)
+    sweep_command.add_parser(sub)
     bench_p = sub.add_parser('bench', help='benchmark: graph steps/s vs the transport floor',
                              description='Measure lockstep steps/s in-process and multi-process, '
                              'a bare three-hop ping-pong (the floor), and the offline simulator.')
+    bench_p.add_argument('suite', nargs='?', default='graph', choices=('graph', 'sweep'),
+                         help='graph (default): the graph cases; sweep: the batched simulator '
+                         'and the sweep engines on the 40 x 40 delay x wn map')
+    bench_p.add_argument('--size', type=int, help='sweep: grid points per axis (40)')
+    bench_p.add_argument('--duration', type=float, help='sweep: simulated time per point, s (10)')
+    bench_p.add_argument('--no-dask', action='store_true', help='sweep: skip the Dask cluster')
     bench_p.add_argument('--steps', type=int, default=3000, help='ticks per measurement')
     bench_p.add_argument('--repeats', type=int, default=3, help='repetitions (medians reported)')
     bench_p.add_argument('--json', action='store_true', help='print one JSON object')
@@ -89,6 +97,8 @@ def _dispatch(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     """Run the parsed subcommand (every one but ``run``); its exit code."""
     if args.command == 'sim':
         return sim_command.main(args)
+    if args.command == 'sweep':
+        return sweep_command.main(args)
     if args.command in ('analyze', 'compare'):
         from delay_tools.cli.analyze import main as analysis_main
         return analysis_main(args)
@@ -115,6 +125,9 @@ def _dispatch(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     if args.command == 'view':
         from delay_tools.cli.view import view_main
         return view_main(args)
+    if args.command == 'bench' and args.suite == 'sweep':
+        from delay_tools.bench.sweep import sweep_bench_main
+        return sweep_bench_main(args)
     if args.command == 'bench':
         from delay_tools.bench.graph import bench_main
         return bench_main(args)
