@@ -73,7 +73,7 @@ def test_malformed_commands_are_refused_and_a_valid_one_is_applied(ros_context) 
         peer.destroy_node()
 
 
-def test_command_for_the_wrong_tick_stops_the_run_with_a_clear_error(ros_context) -> None:
+def test_command_for_the_wrong_tick_is_refused_and_the_run_goes_on(ros_context) -> None:
     import rclpy
     plant = PlantNode(context=ros_context, parameter_overrides=[
         Parameter('duration', value=1.0), Parameter('min_clock_subscribers', value=0)])
@@ -89,9 +89,14 @@ def test_command_for_the_wrong_tick_stops_the_run_with_a_clear_error(ros_context
         while not states and time.monotonic() < end:
             executor.spin_once(timeout_sec=0.05)
         pub.publish(_command(['joint1', 'joint2'], [0.0, 0.0], t_ns=5_000_000))
-        executor.spin_until_future_complete(plant.finished, timeout_sec=10)
-        assert plant.finished.result() is False
-        assert 'stamped 5000000 ns while waiting for tick 0 ns' in plant.error
+        while plant.rejected < 1 and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+        # one forged or replayed command cannot stop the run: refused, counted, logged
+        assert plant.rejected == 1 and plant.tick == 0 and not plant.finished.done()
+        pub.publish(_command(['joint1', 'joint2'], [0.0, 0.0], t_ns=0))  # tick 0's answer
+        while len(states) < 2 and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+        assert plant.tick == 1 and len(states) == 2 and not plant.finished.done()
     finally:
         executor.shutdown()
         plant.destroy_node()

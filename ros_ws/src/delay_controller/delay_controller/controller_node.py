@@ -17,7 +17,7 @@ from typing import Any, Deque, Sequence
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -34,6 +34,12 @@ from delay_plant.ros_common import (
     run_node,
     stamp_from_ns,
     steady_clock,
+)
+from delay_plant.timebase import (
+    MAX_STAMP_LEAD_RANGE,
+    MAX_STAMP_LEAD_S,
+    ns_from_seconds,
+    stamp_lead_error,
 )
 
 from .errors import ControllerError, GainsError, LawError
@@ -100,6 +106,13 @@ class ControllerNode(Node):
         self.declare_parameter('min_command_subscribers', 1, ParameterDescriptor(
             description='matched /joint_command readers required before the first answer '
                         '(plant or command relay, + recorder)', **ro))
+        self.declare_parameter('max_stamp_lead', MAX_STAMP_LEAD_S, ParameterDescriptor(
+            description='delayed samples stamped more than this after the latest /clock (0 '
+                        'before the first) are refused as forged and counted (stamp_rejected); '
+                        'in lockstep they take no tick, s',
+            floating_point_range=[FloatingPointRange(
+                from_value=MAX_STAMP_LEAD_RANGE[0], to_value=MAX_STAMP_LEAD_RANGE[1],
+                step=0.0)], **ro))
         gp = self.get_parameter
         self.mode = str(gp('mode').value)
         if self.mode not in ('lockstep', 'realtime'):
@@ -139,6 +152,8 @@ class ControllerNode(Node):
         self.latest_clock_ns: int | None = None
         self.answered = 0
         self.rejected = 0
+        self.stamp_rejected = 0
+        self.max_stamp_lead_ns = ns_from_seconds(float(gp('max_stamp_lead').value))
         self.qos = loop_qos(int(gp('qos_depth').value))
         self.min_command_subscribers = int(gp('min_command_subscribers').value)
         self.clock_sub = self.create_subscription(Clock, '/clock', self._on_clock, self.qos)
@@ -175,6 +190,7 @@ class ControllerNode(Node):
         self.diag_pub.publish(diagnostic_array('controller', 'running' if self.command_pub
                                                else 'waiting for inputs', {
             'answered': self.answered, 'rejected': self.rejected,
+            'stamp_rejected': self.stamp_rejected,
             'queued_ticks': len(self.ticks), 'queued_samples': len(self.samples),
             'law': self.law.name}))
 
@@ -186,6 +202,14 @@ class ControllerNode(Node):
             self._drain()
 
     def _on_delayed(self, msg: JointState) -> None:
+        forged = stamp_lead_error(ns_from_stamp(msg.header.stamp), self.latest_clock_ns or 0,
+                                  self.max_stamp_lead_ns, topic='/joint_states/delayed')
+        if forged is not None:
+            # Not a sample of this run: it takes no tick (lockstep pairing stays intact).
+            self.stamp_rejected += 1
+            self.rejected += 1
+            self.get_logger().warn(f'rejected delayed state: {forged}', throttle_duration_sec=1.0)
+            return
         try:
             sample: Measurement | None = parse_joint_state(msg, self.joint_names)
             self.last_valid = sample

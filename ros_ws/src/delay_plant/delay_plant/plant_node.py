@@ -34,7 +34,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from .errors import CommandError, LockstepError, PlantError
+from .errors import CommandError, PlantError
 from .model_parameters import declare_model_parameters, model_overrides
 from .models import make_model
 from .plant import PlantStepper
@@ -50,7 +50,13 @@ from .ros_common import (
     steady_clock,
 )
 from .sensor import NoiseModel, NoiseSource
-from .timebase import ns_from_seconds, rate_from_period_ns, seconds_from_ns
+from .timebase import (
+    MAX_STAMP_LEAD_RANGE,
+    MAX_STAMP_LEAD_S,
+    ns_from_seconds,
+    rate_from_period_ns,
+    seconds_from_ns,
+)
 
 
 def _descriptor(description: str, *, read_only: bool = True, float_range: tuple | None = None,
@@ -100,6 +106,10 @@ class PlantNode(Node):
         p('max_command_age', 1.0, _descriptor(
             'realtime: commands stamped more than this before now are rejected, s',
             float_range=(0.0, 1.0e6)))
+        p('max_stamp_lead', MAX_STAMP_LEAD_S, _descriptor(
+            'commands stamped more than this after the current tick are refused as forged and '
+            'counted (stamps_rejected), never taken as a tick\'s answer, s',
+            float_range=MAX_STAMP_LEAD_RANGE))
         p('watchdog_periods', 50, _descriptor(
             'realtime: periods without a valid command before the safe effort is applied',
             int_range=(1, 1000000)))
@@ -169,7 +179,8 @@ class PlantNode(Node):
             command_pairing=str(gp('command_pairing').value),
             command_topic=self.command_topic,
             watchdog_periods=int(gp('watchdog_periods').value),
-            max_command_age_ns=ns_from_seconds(float(gp('max_command_age').value)))
+            max_command_age_ns=ns_from_seconds(float(gp('max_command_age').value)),
+            max_stamp_lead_ns=ns_from_seconds(float(gp('max_stamp_lead').value)))
         self.command_source = str(gp('command_source').value)
         if self.command_source not in ('joint_command', 'effort_controller'):
             raise PlantError(f"parameter command_source must be 'joint_command' or "
@@ -313,6 +324,7 @@ class PlantNode(Node):
             raise CommandError(f'/joint_command effort {effort} exceeds max_abs_command '
                                f'{self.max_abs_command:g} (absurd, not saturated)')
         stamp_ns = ns_from_stamp(msg.header.stamp)
+        self.protocol.check_stamp_lead(stamp_ns)
         if self.mode == 'realtime':
             self.protocol.check_command_stamp(stamp_ns)
         return stamp_ns, effort
@@ -367,8 +379,9 @@ class PlantNode(Node):
             return
         try:
             more = self.protocol.accept(stamp_ns)
-        except LockstepError as exc:
-            self._fail(str(exc))
+        except CommandError as exc:  # for another tick: refused and counted, the run goes on
+            self.protocol.rejected += 1
+            self.get_logger().warn(f'rejected command: {exc}', throttle_duration_sec=1.0)
             return
         if not more:
             self._finish()
@@ -379,6 +392,8 @@ class PlantNode(Node):
         self._publish_tick()
 
     def _realtime_step(self) -> None:
+        if self.finished.done():  # the timer may fire once more before the node stops
+            return
         safe, took_over = self.protocol.period_started(time.monotonic(), self.safe_effort)
         if took_over is not None:
             self.get_logger().warn(took_over)

@@ -20,8 +20,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import CommandError, LockstepError, PlantError
-from .timebase import seconds_from_ns
+from .errors import CommandError, PlantError
+from .timebase import seconds_from_ns, stamp_lead_error
 
 MODES = ('lockstep', 'realtime')
 COMMAND_PAIRINGS = ('stamp', 'sequence')
@@ -51,11 +51,14 @@ class PlantProtocol:
         command_topic: the topic commands come on (it names the silent node).
         watchdog_periods: realtime: periods without a valid command before the safe effort.
         max_command_age_ns: realtime: commands stamped more than this before now are refused, ns.
+        max_stamp_lead_ns: commands stamped more than this after the current tick are refused
+            as forged and counted, never taken as a tick's answer (both modes), ns.
         tick: the current tick k (t_k = k * period_ns).
         awaiting: a published tick waits for its command.
         deadline: monotonic wall time (s) by which the awaited command must arrive.
         published: ticks published.
         rejected: commands rejected (counted by the node).
+        stamps_rejected: of those, commands refused for a stamp beyond ``max_stamp_lead_ns``.
         last_command_tick: realtime: tick of the latest valid command.
         watchdog_active: realtime: the safe effort is applied.
         watchdog_episodes: realtime: times the watchdog took over.
@@ -72,11 +75,13 @@ class PlantProtocol:
     command_topic: str = '/joint_command'
     watchdog_periods: int = 50
     max_command_age_ns: int = 1_000_000_000
+    max_stamp_lead_ns: int = 1_000_000_000
     tick: int = 0
     awaiting: bool = False
     deadline: float = 0.0
     published: int = 0
     rejected: int = 0
+    stamps_rejected: int = 0
     last_command_tick: int = 0
     watchdog_active: bool = False
     watchdog_episodes: int = 0
@@ -108,6 +113,21 @@ class PlantProtocol:
         self.deadline = now + self.command_timeout
 
     # -- lockstep ------------------------------------------------------------------------------
+    def check_stamp_lead(self, stamp_ns: int) -> None:
+        """Refuse a command stamped more than ``max_stamp_lead_ns`` after the current tick.
+
+        Such a command is forged (or from another run): it is counted in ``stamps_rejected``
+        and never reaches :meth:`accept`, so it cannot stop or stall the run.
+
+        Raises:
+            CommandError: the stamp ``stamp_ns`` (ns) is too far ahead.
+        """
+        forged = stamp_lead_error(stamp_ns, self.t_ns, self.max_stamp_lead_ns,
+                                  topic=self.command_topic)
+        if forged is not None:
+            self.stamps_rejected += 1
+            raise CommandError(forged)
+
     def accept(self, stamp_ns: int) -> bool:
         """Lockstep: take the command stamped ``stamp_ns`` (ns) as the awaited tick's answer.
 
@@ -116,12 +136,15 @@ class PlantProtocol:
             (the command answered the last tick).
 
         Raises:
-            LockstepError: no tick is awaited, or the command is for another tick.
+            CommandError: no tick is awaited, or the command is for another tick. The node
+                counts and logs it like any refused command: one forged or replayed message
+                cannot stop the run; a second controller on the domain shows as a command
+                refused every tick (the run's health check, ``delay_tools run``, fails it).
         """
         wrong = stamp_ns != self.t_ns if self.command_pairing == 'stamp' else \
             stamp_ns > self.t_ns
         if not self.awaiting or wrong:
-            raise LockstepError(
+            raise CommandError(
                 f'lockstep: got a {self.command_topic} stamped {stamp_ns} ns while waiting '
                 f'for tick {self.t_ns} ns (awaiting={self.awaiting}); a second '
                 f'controller or a replayed command is on this ROS_DOMAIN_ID?')
@@ -136,9 +159,10 @@ class PlantProtocol:
         """Lockstep: the error text when the awaited command is late at wall time ``now`` (s)."""
         if not (self.awaiting and now > self.deadline):
             return None
+        refused = f' ({self.rejected} commands refused so far)' if self.rejected else ''
         return (f'lockstep: no /joint_command for tick {self.tick} (t = '
                 f'{seconds_from_ns(self.t_ns):.6f} s) within {self.command_timeout} s: '
-                f'{self.silent_node()} is silent')
+                f'{self.silent_node()} is silent{refused}')
 
     def relay_reported(self, relayed: int) -> None:
         """The relay's diagnostics say it released ``relayed`` samples so far."""
@@ -235,6 +259,7 @@ class PlantProtocol:
             'ticks_published': str(self.published),
             'periods_integrated': str(self.tick),
             'commands_rejected': str(self.rejected),
+            'stamps_rejected': str(self.stamps_rejected),
             'wall_seconds': f'{wall_seconds:.6f}',
             'sim_seconds': f'{seconds_from_ns(self.t_ns):.9f}',
             'mode': self.mode,

@@ -44,3 +44,31 @@ def period_ns_from_rate(rate_hz: float) -> int:
 def rate_from_period_ns(period_ns: int) -> float:
     """Rate (Hz) of a period of ``period_ns`` integer nanoseconds."""
     return 1e9 / period_ns
+
+
+#: Default of every node's ``max_stamp_lead`` parameter, s: how far ahead of the node's own
+#: clock a message's stamp may be (one period of the slowest rate, 1 Hz, fits).
+MAX_STAMP_LEAD_S = 1.0
+#: Range of ``max_stamp_lead``, s (the same for every node).
+MAX_STAMP_LEAD_RANGE = (0.0, 3600.0)
+
+
+def stamp_lead_error(stamp_ns: int, now_ns: int, max_lead_ns: int, *, topic: str) -> str | None:
+    """Why a message stamped ``stamp_ns`` is refused by a node whose clock reads ``now_ns``.
+
+    Runs start at t = 0, so a negative stamp is refused too. A stamp more than
+    ``max_lead_ns`` after the node's own clock is forged or from another run (a JointState
+    stamped 68 years ahead would otherwise make every later sample look "not after the
+    previous one"). All times integer ns.
+
+    Returns:
+        None when the stamp is within the window, else the reason (for the log).
+    """
+    if stamp_ns < 0:
+        return (f'{topic} stamped {seconds_from_ns(stamp_ns):.9g} s, before any run starts '
+                '(t = 0): refused as forged')
+    if stamp_ns - now_ns <= max_lead_ns:
+        return None
+    return (f'{topic} stamped {seconds_from_ns(stamp_ns):.9g} s is more than max_stamp_lead '
+            f'({seconds_from_ns(max_lead_ns):g} s) ahead of this node\'s clock '
+            f'({seconds_from_ns(now_ns):.9g} s): refused as forged')

@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from delay_plant.errors import CommandError, LockstepError, ModelError, PlantError
+from delay_plant.errors import CommandError, ModelError, PlantError
 from delay_plant.protocol import PlantProtocol, check_mode
 from delay_plant.timebase import (
     NS_PER_S,
@@ -64,21 +64,21 @@ def test_lockstep_right_tick_advances_until_the_last_tick() -> None:
     assert p.tick == 3
 
 
-def test_lockstep_wrong_tick_is_a_clear_error() -> None:
+def test_lockstep_wrong_tick_is_refused_with_a_clear_reason() -> None:
     p = lockstep(command_topic='/joint_command')
     p.tick_published(now=0.0)
-    with pytest.raises(LockstepError) as err:
+    with pytest.raises(CommandError) as err:  # refused and counted: the run goes on
         p.accept(5 * MS)
     assert str(err.value) == (
         'lockstep: got a /joint_command stamped 5000000 ns while waiting for tick 0 ns '
         '(awaiting=True); a second controller or a replayed command is on this ROS_DOMAIN_ID?')
 
 
-def test_lockstep_command_while_no_tick_is_awaited_is_an_error() -> None:
+def test_lockstep_command_while_no_tick_is_awaited_is_refused() -> None:
     p = lockstep()
     p.tick_published(now=0.0)
     assert p.accept(0)
-    with pytest.raises(LockstepError, match=r'awaiting=False'):
+    with pytest.raises(CommandError, match=r'awaiting=False'):
         p.accept(0)  # a duplicate of the answered command
 
 
@@ -91,7 +91,7 @@ def test_sequence_pairing_takes_an_older_stamp_but_not_a_future_one() -> None:
     assert p.accept(0)  # stamped before tick 1: fine behind a command relay
     p.advance()
     p.tick_published(now=0.0)
-    with pytest.raises(LockstepError, match='/joint_command/delayed stamped 3000000 ns while '
+    with pytest.raises(CommandError, match='/joint_command/delayed stamped 3000000 ns while '
                                             'waiting for tick 2000000 ns'):
         p.accept(3 * MS)
 
@@ -237,7 +237,7 @@ def test_status_values_and_summary() -> None:
     p.rejected = 2
     assert p.status_values(0.5) == {
         'ticks_published': '2', 'periods_integrated': '1', 'commands_rejected': '2',
-        'wall_seconds': '0.500000', 'sim_seconds': '0.001000000', 'mode': 'lockstep',
+        'stamps_rejected': '0', 'wall_seconds': '0.500000', 'sim_seconds': '0.001000000', 'mode': 'lockstep',
         'watchdog_episodes': '0', 'watchdog_ticks': '0'}
     assert p.summary(0.5) == ['finished: 2 ticks, 1 periods in 0.500 s wall (4.0 steps/s, '
                               'real-time factor 0.00), 2 commands rejected']
@@ -259,3 +259,22 @@ def test_timebase() -> None:
         period_ns_from_rate(float('nan'))
     with pytest.raises(ModelError, match='not a whole number'):
         period_ns_from_rate(3.0)
+
+
+def test_commands_stamped_beyond_max_stamp_lead_are_refused_and_counted() -> None:
+    for mode in ('lockstep', 'realtime'):
+        p = PlantProtocol(mode=mode, period_ns=MS, last_ticks=100, max_stamp_lead_ns=5 * MS)
+        p.tick = 10
+        p.check_stamp_lead(15 * MS)  # exactly max_stamp_lead ahead: within the window
+        for stamp in (15 * MS + 1, (2**31 - 1) * 10**9, -1):
+            with pytest.raises(CommandError, match='refused as forged'):
+                p.check_stamp_lead(stamp)
+        assert p.stamps_rejected == 3
+        assert p.status_values(1.0)['stamps_rejected'] == '3'
+
+
+def test_deadline_text_counts_the_refused_commands() -> None:
+    p = lockstep(command_timeout=1.0)
+    p.tick_published(now=0.0)
+    p.rejected = 2
+    assert p.deadline_missed(5.0).endswith('is silent (2 commands refused so far)')

@@ -20,6 +20,12 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
 from delay_plant.ros_common import diagnostic_array, loop_qos, ns_from_stamp, run_node, steady_clock
+from delay_plant.timebase import (
+    MAX_STAMP_LEAD_RANGE,
+    MAX_STAMP_LEAD_S,
+    ns_from_seconds,
+    stamp_lead_error,
+)
 from delay_tools.bags.cdr import has_header_first, header_stamp_ns, import_message_type
 from delay_tools.errors import RelayError
 from delay_tools.loop.channel import CHANNEL_PARAMETERS, Channel, ChannelParameter, channel_model_from_ros
@@ -56,6 +62,13 @@ class RelayNode(Node):
             read_only=True))
         self.declare_parameter('qos_depth', 1000, ParameterDescriptor(
             description='history depth of both topics', read_only=True))
+        self.declare_parameter('max_stamp_lead', MAX_STAMP_LEAD_S, ParameterDescriptor(
+            description="inputs stamped more than this after the relay's clock (realtime: the "
+                        'latest /clock; lockstep: the previous accepted stamp, 0 before the '
+                        'first) are refused as forged and counted (stamp_rejected), s',
+            read_only=True, floating_point_range=[FloatingPointRange(
+                from_value=MAX_STAMP_LEAD_RANGE[0], to_value=MAX_STAMP_LEAD_RANGE[1],
+                step=0.0)]))
         for parameter in CHANNEL_PARAMETERS:
             self.declare_parameter(parameter.name, parameter.default, channel_descriptor(parameter))
         gp = self.get_parameter
@@ -77,6 +90,9 @@ class RelayNode(Node):
         self.relayed = 0
         self.history_sent = False
         self.rejected = 0
+        self.stamp_rejected = 0
+        self.max_stamp_lead_ns = ns_from_seconds(float(gp('max_stamp_lead').value))
+        self.latest_clock_ns = 0
         qos = loop_qos(int(gp('qos_depth').value))
         self.publisher = self.create_publisher(msg_class, str(gp('output_topic').value), qos)
         # Volatile input: the plant waits for this subscription to match before tick 0, and a
@@ -95,13 +111,25 @@ class RelayNode(Node):
 
     def _publish_status(self) -> None:
         self.diag_pub.publish(diagnostic_array(self.get_name(), 'running', {
-            'relayed': self.relayed, 'rejected': self.rejected, 'pending': self.line.pending,
+            'relayed': self.relayed, 'rejected': self.rejected,
+            'stamp_rejected': self.stamp_rejected, 'pending': self.line.pending,
             'dropped': self.channel.dropped, 'superseded': self.line.superseded,
             'delay_ns': self.line.delay_ns, 'channel': self.model.kind, 'seed': self.model.seed}))
 
     def _on_input(self, data: bytes) -> None:
         try:
             stamp_ns = header_stamp_ns(data)
+            if self.mode == 'realtime':
+                now_ns = self.latest_clock_ns
+            else:  # lockstep: each input is a tick; the clock is the previous tick's stamp
+                now_ns = self.line.last_stamp or 0
+            forged = stamp_lead_error(stamp_ns, now_ns, self.max_stamp_lead_ns,
+                                      topic='input sample')
+            if forged is not None:
+                # Refused before the channel draws and before the line sees it: a forged stamp
+                # never becomes "the previous sample" that every later one must follow.
+                self.stamp_rejected += 1
+                raise RelayError(forged)
             if not self.line.accepts(stamp_ns):  # before drawing: keep the draws in step
                 raise RelayError(f'sample stamp {stamp_ns} ns is not after the previous one')
             delay_ns = self.channel.draw()
@@ -124,7 +152,9 @@ class RelayNode(Node):
             self.get_logger().warn(f'dropped input message: {exc}', throttle_duration_sec=1.0)
 
     def _on_clock(self, msg: Clock) -> None:
-        for _, out in self.line.pop_due(ns_from_stamp(msg.clock)):
+        now_ns = ns_from_stamp(msg.clock)
+        self.latest_clock_ns = max(self.latest_clock_ns, now_ns)
+        for _, out in self.line.pop_due(now_ns):
             self.publisher.publish(out)
             self.relayed += 1
 

@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
+from delay_tools.analysis.loop_health import MAX_REJECTED_FRACTION, MAX_WATCHDOG_FRACTION
 from delay_tools.cli.options import (
     CONTROLLER_CHOICES,
     MODEL_CHOICES,
@@ -49,7 +50,22 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument('--json', action='store_true', help='print the summary as one JSON object')
     p.add_argument('--no-analysis', action='store_true',
                    help='skip the analysis report (<bag>_analysis/report.md + plots) at the end')
+    p.add_argument('--max-watchdog-fraction', type=float, default=MAX_WATCHDOG_FRACTION,
+                   help='exit 1 if the watchdog held the safe effort for more than this share of '
+                   f'the periods (default {MAX_WATCHDOG_FRACTION})')
+    p.add_argument('--max-rejected-fraction', type=float, default=MAX_REJECTED_FRACTION,
+                   help='exit 1 if the nodes refused more inputs than this per tick (forged '
+                   f'stamps, malformed messages; default {MAX_REJECTED_FRACTION})')
     return p
+
+
+def _health_check(bag: Path, args: argparse.Namespace) -> dict:
+    """The run's watchdog and refused-input counters against the limits (``loop_health``)."""
+    from delay_tools.analysis.loop_health import loop_health
+    from delay_tools.bags.signals import load_signals
+    return loop_health(load_signals(bag, topics=('/diagnostics',)),
+                       max_watchdog_fraction=args.max_watchdog_fraction,
+                       max_rejected_fraction=args.max_rejected_fraction).to_dict()
 
 
 def _write_report(bag: Path) -> tuple[str, dict | None]:
@@ -91,6 +107,7 @@ def main(argv: Sequence[str] | None, *, parser: argparse.ArgumentParser) -> int:
         return 1
     summary = summarize(bag)
     summary['launch_wall_seconds'] = result.wall_seconds
+    summary['loop_health'] = _health_check(bag, args)
     if not args.no_analysis:
         # The run ends with the analysis of the bag it just wrote: report and plots beside it.
         summary['report'], summary['verdict'] = _write_report(bag)
@@ -102,4 +119,8 @@ def main(argv: Sequence[str] | None, *, parser: argparse.ArgumentParser) -> int:
             verdict = summary['verdict'] or {}
             print(f"verdict: {verdict.get('verdict')} ({verdict.get('reason')})")
             print(f"report: {summary['report']}")
+    health = summary['loop_health']
+    if not health['ok']:
+        print(f"run: the loop did not hold: {'; '.join(health['problems'])}", file=sys.stderr)
+        return 1
     return 0

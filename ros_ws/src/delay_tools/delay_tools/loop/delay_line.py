@@ -42,6 +42,11 @@ class DelayLine(Generic[T]):
         self._last_stamp: int | None = None
         self.superseded = 0
 
+    @property
+    def last_stamp(self) -> int | None:
+        """Stamp of the newest sample accepted (pushed or noted dropped), ns; None before any."""
+        return self._last_stamp
+
     def accepts(self, stamp_ns: int) -> bool:
         """Whether a sample stamped ``stamp_ns`` would be accepted (stamps strictly increase)."""
         return self._last_stamp is None or stamp_ns > self._last_stamp

@@ -62,3 +62,11 @@ def test_header_stamp_from_cdr() -> None:
     assert header_stamp_ns(data) == 12 * 1_000_000_000 + 345
     with pytest.raises(RelayError, match='too short'):
         header_stamp_ns(b'\x00\x01')
+
+
+def test_last_stamp_is_the_newest_accepted_sample() -> None:
+    line: DelayLine[str] = DelayLine(0)
+    assert line.last_stamp is None
+    line.push(5, 'a')
+    line.note_dropped(7, 'b')
+    assert line.last_stamp == 7
