@@ -43,6 +43,8 @@ import numpy as np
 import yaml
 from numpy.typing import ArrayLike, NDArray
 
+from delay_plant.config_yaml import load_yaml_text, read_config_bytes
+
 from .errors import GainsFileError
 
 __all__ = ['FORMAT_VERSION', 'GainsFile', 'read_gains', 'write_gains']
@@ -293,10 +295,7 @@ _Dumper.add_representer(list, _represent_list)
 
 
 def _build(path: Path, raw: bytes, *, require_ok: bool) -> GainsFile:
-    try:
-        doc = yaml.safe_load(raw.decode('utf-8'))
-    except (yaml.YAMLError, UnicodeDecodeError) as exc:
-        raise GainsFileError(f'{path}: file: not valid YAML ({exc})') from None
+    doc = load_yaml_text(raw, error=GainsFileError, where=f'{path}: file')
     v = _validate(path, doc, require_ok=require_ok)
     return GainsFile(
         path=path, format_version=v['format_version'], law=v['law'], model=v['model'],
@@ -421,12 +420,10 @@ def read_gains(
             scenario; the message names the field and gives both values.
     """
     path = Path(path)
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise GainsFileError(f'{path}: path: gains file not found') from None
-    except OSError as exc:
-        raise GainsFileError(f'{path}: path: cannot read ({exc})') from None
+    if not path.exists() and not path.is_symlink():
+        raise GainsFileError(f'{path}: path: gains file not found')
+    # bounded size, no directories (delay_plant.config_yaml: the one configuration reader)
+    raw = read_config_bytes(path, error=GainsFileError, what=f'{path}: path: cannot read: gains file')
     g = _build(path, raw, require_ok=True)
     if law is not None and g.law != law:
         raise _fail(path, 'law', f'file has {g.law!r}, expected {law!r}')

@@ -27,7 +27,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, BinaryIO, NamedTuple
 
 import numpy as np
-import yaml
 import zstandard
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
@@ -37,6 +36,7 @@ from mcap.records import Channel, Chunk, Message, Metadata, Schema
 from mcap.stream_reader import CRCValidationError, StreamReader, get_chunk_data_stream
 from numpy.lib.stride_tricks import sliding_window_view
 
+from delay_plant.config_yaml import load_yaml_file
 from delay_tools.bags.writer import MANIFEST_NAME
 from delay_tools.errors import BagError
 
@@ -129,12 +129,12 @@ def mcap_files(path: str | os.PathLike[str]) -> list[Path]:
 
 def _bag_info(metapath: Path) -> tuple[dict[str, Any], list[Path]]:
     """The ``rosbag2_bagfile_information`` of a ``metadata.yaml`` and its storage files' paths."""
+    # bounded size, UTF-8, no aliases (the C loader when the text has no anchor: 20x faster)
+    doc = load_yaml_file(metapath, error=BagError, what='bag metadata')
     try:
-        loader = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)  # the C loader is 20x faster
-        text = metapath.read_text(encoding='utf-8')
-        info = yaml.load(text, Loader=loader)['rosbag2_bagfile_information']  # noqa: S506
+        info = doc['rosbag2_bagfile_information']
         names = [metapath.parent / Path(str(n)).name for n in info['relative_file_paths']]
-    except (OSError, yaml.YAMLError, KeyError, TypeError, AttributeError) as exc:
+    except (KeyError, TypeError, AttributeError) as exc:
         msg = f'Cannot read relative_file_paths from {str(metapath)!r}: {exc}'
         raise BagError(msg) from exc
     return info, names

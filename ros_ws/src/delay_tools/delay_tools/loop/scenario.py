@@ -6,8 +6,7 @@ from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Mapping
 
-import yaml
-
+from delay_plant.config_yaml import load_yaml_file
 from delay_tools.errors import ScenarioError
 
 if TYPE_CHECKING:
@@ -161,13 +160,9 @@ class Scenario:
     @classmethod
     def from_yaml(cls, path: str | Path) -> 'Scenario':
         path = Path(path)
-        try:
-            data = yaml.safe_load(path.read_text())
-        except FileNotFoundError:
-            raise ScenarioError(f'scenario file {path} does not exist') from None
-        except yaml.YAMLError as exc:
-            raise ScenarioError(f'scenario file {path} is not valid YAML: {exc}') from None
-        return cls.from_dict(data or {}, source=str(path))
+        # bounded size, UTF-8, no YAML aliases, not a directory: one message, no traceback
+        data = load_yaml_file(path, error=ScenarioError, what='scenario file')
+        return cls.from_dict({} if data is None else data, source=str(path))
 
 
 def default_scenario() -> Scenario:
