@@ -35,6 +35,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from .errors import CommandError, PlantError
+from .limits import PLANT_LIMITS
 from .model_parameters import declare_model_parameters, model_overrides
 from .models import make_model
 from .plant import PlantStepper
@@ -80,10 +81,11 @@ class PlantNode(Node):
         p('model', 'arm2dof', _descriptor('plant model: arm2dof'))
         p('mode', 'lockstep', _descriptor('lockstep (wait for each command) or realtime'))
         p('rate_hz', 1000.0, _descriptor('control and measurement rate, Hz',
-                                          float_range=(1.0, 100000.0)))
-        p('substeps', 1, _descriptor('RK4 sub-steps per control period', int_range=(1, 1000)))
+                                          float_range=PLANT_LIMITS['rate_hz']))
+        p('substeps', 1, _descriptor('RK4 sub-steps per control period',
+                                     int_range=PLANT_LIMITS['substeps']))
         p('duration', 10.0, _descriptor('simulated time to run, s (the plant then stops)',
-                                         float_range=(0.0, 1.0e7)))
+                                         float_range=PLANT_LIMITS['duration']))
         p('initial_position', [0.0, 0.0], _descriptor('q(0), rad'))
         p('initial_velocity', [0.0, 0.0], _descriptor('qd(0), rad/s'))
         p('effort_limit', [50.0, 50.0], _descriptor(
@@ -129,12 +131,15 @@ class PlantNode(Node):
         declare_model_parameters(self)
         p('noise', 'none', _descriptor('position measurement noise: none, chirp or white'))
         p('noise_amplitude', 0.03, _descriptor('chirp amplitude / white standard deviation, rad',
-                                               float_range=(0.0, 1.0e3)))
-        p('noise_f0', 1.0, _descriptor('chirp start frequency, Hz', float_range=(1e-6, 1e6)))
-        p('noise_f1', 100.0, _descriptor('chirp end frequency, Hz', float_range=(1e-6, 1e6)))
+                                               float_range=PLANT_LIMITS['noise_amplitude']))
+        p('noise_f0', 1.0, _descriptor('chirp start frequency, Hz',
+                                        float_range=PLANT_LIMITS['noise_f0']))
+        p('noise_f1', 100.0, _descriptor('chirp end frequency, Hz',
+                                          float_range=PLANT_LIMITS['noise_f1']))
         p('noise_windows', [-1.0, -1.0], _descriptor(
             'noise time windows [start0, end0, start1, end1, ...] s; [-1.0, -1.0] = whole run'))
-        p('noise_seed', 0, _descriptor('seed of the white noise generator', int_range=(0, 2**31)))
+        p('noise_seed', 0, _descriptor('seed of the white noise generator',
+                                       int_range=PLANT_LIMITS['noise_seed']))
 
         gp = self.get_parameter
         model_name = str(gp('model').value)

@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import ModelError
+from .limits import PLANT_LIMITS, within
 
 NOISE_KINDS = ('none', 'chirp', 'white')
 
@@ -52,6 +53,12 @@ class NoiseModel:
                                  f'{window!r}')
         if not isinstance(self.seed, int) or self.seed < 0:
             raise ModelError(f'noise seed must be an integer >= 0, got {self.seed!r}')
+        # the plant node's parameter ranges (delay_plant.limits), checked before any start-up
+        for name, value in (('noise_amplitude', self.amplitude), ('noise_f0', self.f0),
+                            ('noise_f1', self.f1), ('noise_seed', self.seed)):
+            if not within(name, value):
+                low, high = PLANT_LIMITS[name]
+                raise ModelError(f'{name} must be in [{low:g}, {high:g}], got {value!r}')
         if self.kind == 'chirp' and not self.windows:
             raise ModelError('chirp noise needs time windows (its sweep spans each window)')
 

@@ -82,6 +82,10 @@ class Window:
         return f'{a}:{b}'
 
 
+#: Largest window bound, s: about the largest time an int64 of nanoseconds holds.
+MAX_WINDOW_S = 9.0e9
+
+
 def parse_window(text: str) -> Window:
     """Parse ``START:END`` (s; either side may be empty) into a :class:`Window`.
 
@@ -103,8 +107,8 @@ def parse_window(text: str) -> Window:
         except ValueError:
             msg = f'window {text!r}: {part!r} is not a number of seconds'
             raise ValueError(msg) from None
-        if not math.isfinite(value) or value < 0:
-            msg = f'window {text!r}: {part!r} must be a finite time >= 0 s'
+        if not math.isfinite(value) or not 0 <= value <= MAX_WINDOW_S:
+            msg = f'window {text!r}: {part!r} must be a finite time in [0, {MAX_WINDOW_S:g}] s'
             raise ValueError(msg)
         parts.append(value)
     start, end = parts

@@ -8,6 +8,7 @@ from typing import Sequence
 
 from delay_tools.cli import run as run_command
 from delay_tools.cli import sim as sim_command
+from delay_tools.cli.options import positive_int
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -20,8 +21,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     bench_p = sub.add_parser('bench', help='benchmark: graph steps/s vs the transport floor',
                              description='Measure lockstep steps/s in-process and multi-process, '
                              'a bare three-hop ping-pong (the floor), and the offline simulator.')
-    bench_p.add_argument('--steps', type=int, default=3000, help='ticks per measurement')
-    bench_p.add_argument('--repeats', type=int, default=3, help='repetitions (medians reported)')
+    bench_p.add_argument('--steps', type=positive_int, default=3000,
+                         help='ticks per measurement (>= 1)')
+    bench_p.add_argument('--repeats', type=positive_int, default=3,
+                         help='repetitions (medians reported; >= 1)')
     bench_p.add_argument('--json', action='store_true', help='print one JSON object')
     bench_p.add_argument('--cases', help='comma-separated subset, e.g. '
                          'multiprocess_graph,multiprocess_floor (default: all)')

@@ -7,6 +7,7 @@ from typing import Any
 
 from delay_controller.registry import law_names
 from delay_tools.loop.channel import CHANNEL_PARAMETERS, ChannelParameter
+from delay_tools.loop.scenario import Scenario, default_scenario, override_scenario
 
 #: ``--controller`` choices.
 CONTROLLER_CHOICES = law_names()
@@ -70,17 +71,66 @@ def channel_options(args: argparse.Namespace) -> dict[str, Any]:
     return channel
 
 
-def per_joint(text: str | None) -> list[float] | None:
-    """``'1,2'`` -> ``[1.0, 2.0]`` (one value or one per joint); None stays None.
+def per_joint(text: str | None) -> float | list[float] | None:
+    """``'1,2'`` -> ``[1.0, 2.0]``; ``'16'`` -> ``16.0`` (one value: every joint's); None stays
+    None.
 
     Raises:
         ValueError: a value is not a number.
     """
     if text is None:
         return None
-    return [float(v) for v in text.split(',')]
+    values = [float(v) for v in text.split(',')]
+    return values[0] if len(values) == 1 else values
 
 
 def given(**values: Any) -> dict[str, Any]:
     """The ``values`` that are not None."""
     return {k: v for k, v in values.items() if v is not None}
+
+
+def add_scenario_arguments(p: argparse.ArgumentParser) -> None:
+    """The options ``run`` and ``sim`` share: the scenario, its overrides and the channel."""
+    p.add_argument('--scenario', help='scenario YAML (default: the built-in default experiment)')
+    p.add_argument('--duration', type=float, help='simulated time, s (default 10)')
+    p.add_argument('--delay', type=float, help='measurement delay d, s (default 0.1)')
+    p.add_argument('--rate', type=float, help='control rate, Hz (default 1000)')
+    p.add_argument('--controller', choices=CONTROLLER_CHOICES,
+                   help='control law (default from the scenario: computed_torque)')
+    p.add_argument('--model', choices=MODEL_CHOICES,
+                   help='plant model (default from the scenario: arm2dof)')
+    p.add_argument('--gains', help='gains file the law takes its gains from (from the LMI tools)')
+    p.add_argument('--kp', help='computed_torque kp, 1/s^2: one value or comma-separated per joint')
+    p.add_argument('--kd', help='computed_torque kd, 1/s: one value or comma-separated per joint')
+    p.add_argument('--reference-time', choices=('now', 'stamp'),
+                   help="compare the delayed measurement with q_r 'now' (standard) or at its stamp")
+    add_channel_arguments(p)
+
+
+def scenario_from_args(args: argparse.Namespace) -> Scenario:
+    """The scenario (``--scenario`` or the default) with the options given applied.
+
+    Every value goes through the scenario schema (:data:`~delay_tools.loop.scenario.
+    SCENARIO_FIELDS`) before anything starts.
+
+    Raises:
+        ScenarioError, ValueError: a bad file or value (the message names it).
+    """
+    scenario = Scenario.from_yaml(args.scenario) if args.scenario else default_scenario()
+    return override_scenario(
+        scenario, controller_params=given(kp=per_joint(args.kp), kd=per_joint(args.kd),
+                                          reference_time=args.reference_time),
+        channel=channel_options(args), duration=args.duration, delay=args.delay,
+        rate_hz=args.rate, controller=args.controller, model=args.model,
+        gains_file=args.gains, command_delay=args.command_delay)
+
+
+def positive_int(text: str) -> int:
+    """argparse type: an integer >= 1 (``--steps``, ``--repeats``)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r} is not an integer') from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f'must be >= 1, got {value}')
+    return value

@@ -10,17 +10,9 @@ from pathlib import Path
 from typing import Sequence
 
 from delay_tools.analysis.loop_health import MAX_REJECTED_FRACTION, MAX_WATCHDOG_FRACTION
-from delay_tools.cli.options import (
-    CONTROLLER_CHOICES,
-    MODEL_CHOICES,
-    add_channel_arguments,
-    channel_options,
-    given,
-    per_joint,
-)
+from delay_tools.cli.options import add_scenario_arguments, scenario_from_args
 from delay_tools.errors import DelayToolsError
 from delay_tools.launch.launcher import check_scenario, child_environment, default_bag_path, launch
-from delay_tools.loop.scenario import Scenario, default_scenario, override_scenario
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -28,23 +20,10 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p = sub.add_parser('run', help='run one experiment through the ROS graph and record it',
                        description='Start recorder, relay, controller and plant as separate '
                        'processes (lockstep), record a rosbag2 MCAP bag, print a summary.')
-    p.add_argument('--scenario', help='scenario YAML (default: the built-in default experiment)')
-    p.add_argument('--duration', type=float, help='simulated time, s (default 10)')
-    p.add_argument('--delay', type=float, help='measurement delay d, s (default 0.1)')
-    p.add_argument('--rate', type=float, help='control rate, Hz (default 1000)')
     p.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep',
                    help='lockstep (deterministic, default) or realtime (wall-clock timer, ZOH, '
                    'watchdog)')
-    p.add_argument('--controller', choices=CONTROLLER_CHOICES,
-                   help='control law (default from the scenario: computed_torque)')
-    p.add_argument('--model', choices=MODEL_CHOICES,
-                   help='plant model (default from the scenario: arm2dof)')
-    p.add_argument('--gains', help='gains file the law takes its gains from (from the LMI tools)')
-    p.add_argument('--kp', help='computed_torque kp, 1/s^2: one value or comma-separated per joint')
-    p.add_argument('--kd', help='computed_torque kd, 1/s: one value or comma-separated per joint')
-    p.add_argument('--reference-time', choices=('now', 'stamp'),
-                   help="compare the delayed measurement with q_r 'now' (standard) or at its stamp")
-    add_channel_arguments(p)
+    add_scenario_arguments(p)  # shared with sim
     p.add_argument('--out', help='bag directory to create (default runs/<time>_<controller>_d<d>)')
     p.add_argument('--overwrite', action='store_true', help='replace an existing bag directory')
     p.add_argument('--json', action='store_true', help='print the summary as one JSON object')
@@ -84,13 +63,7 @@ def main(argv: Sequence[str] | None, *, parser: argparse.ArgumentParser) -> int:
     # SIGTERM (a CI job's stop, `kill`) stops the nodes like Ctrl-C instead of orphaning them.
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     try:
-        scenario = Scenario.from_yaml(args.scenario) if args.scenario else default_scenario()
-        scenario = override_scenario(
-            scenario, controller_params=given(kp=per_joint(args.kp), kd=per_joint(args.kd),
-                                              reference_time=args.reference_time),
-            channel=channel_options(args), duration=args.duration, delay=args.delay,
-            rate_hz=args.rate, controller=args.controller, model=args.model,
-            gains_file=args.gains, command_delay=args.command_delay)
+        scenario = scenario_from_args(args)
         # Validate everything offline before starting processes.
         check_scenario(scenario)
         bag = Path(args.out) if args.out else default_bag_path(scenario)

@@ -6,23 +6,15 @@ import argparse
 import json
 import sys
 
-from delay_tools.cli.options import CONTROLLER_CHOICES, MODEL_CHOICES, add_channel_arguments, channel_options
+from delay_tools.cli.options import add_scenario_arguments, scenario_from_args
 from delay_tools.errors import DelayToolsError
-from delay_tools.loop.scenario import Scenario, default_scenario, override_scenario
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     """The ``sim`` subcommand's parser."""
     p = sub.add_parser('sim', help='run a scenario offline (no ROS), same step functions',
                        description='Offline simulation of a scenario; prints the tracking summary.')
-    p.add_argument('--scenario', help='scenario YAML')
-    p.add_argument('--duration', type=float, help='simulated time, s')
-    p.add_argument('--delay', type=float, help='measurement delay d, s')
-    p.add_argument('--controller', choices=CONTROLLER_CHOICES,
-                   help='control law (default from the scenario)')
-    p.add_argument('--model', choices=MODEL_CHOICES, help='plant model')
-    p.add_argument('--gains', help='gains file the law takes its gains from')
-    add_channel_arguments(p)
+    add_scenario_arguments(p)  # the same options as run
     p.add_argument('--json', action='store_true', help='print one JSON object')
     return p
 
@@ -33,11 +25,7 @@ def main(args: argparse.Namespace) -> int:
 
     from delay_tools.loop.simulator import simulate
     try:
-        scenario = Scenario.from_yaml(args.scenario) if args.scenario else default_scenario()
-        scenario = override_scenario(
-            scenario, duration=args.duration, delay=args.delay, channel=channel_options(args),
-            command_delay=args.command_delay, controller=args.controller, model=args.model,
-            gains_file=args.gains)
+        scenario = scenario_from_args(args)
         result = simulate(scenario)
     except (DelayToolsError, ValueError) as exc:
         print(f'sim: {exc}', file=sys.stderr)

@@ -155,6 +155,19 @@ class ChannelModel:
     seed: int = _default('seed')
 
     def __post_init__(self) -> None:
+        # The relay's ROS ranges (CHANNEL_PARAMETERS): refused here, before any node starts.
+        for parameter in CHANNEL_PARAMETERS:
+            value = getattr(self, parameter.field)
+            if parameter.range is None or (parameter.none_below_zero and value == float('inf')):
+                continue
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise RelayError(f'channel parameter {parameter.field} must be a number, '
+                                 f'got {value!r}')
+            low, high = parameter.range
+            if not low <= value <= high:
+                unit = f' {parameter.unit}' if parameter.unit not in ('', '1') else ''
+                raise RelayError(f'channel parameter {parameter.field} must be in '
+                                 f'[{low:.10g}, {high:.10g}]{unit}, got {value!r}')
         if self.kind not in DELAY_KINDS:
             raise RelayError(f'channel kind must be one of {DELAY_KINDS}, got {self.kind!r}')
         if self.dropout not in DROPOUT_KINDS:
@@ -182,7 +195,6 @@ class ChannelModel:
                 raise RelayError(f'channel parameter {name} must be in [0, 1], got {value!r}')
         if not isinstance(self.seed, int) or self.seed < 0:
             raise RelayError(f'seed must be an integer >= 0, got {self.seed!r}')
-
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready description (what the bag manifest records)."""
         data = asdict(self)

@@ -2,16 +2,139 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Mapping
 
 from delay_plant.config_yaml import load_yaml_file
+from delay_plant.limits import PLANT_LIMITS
 from delay_tools.errors import ScenarioError
 
 if TYPE_CHECKING:
     from delay_plant.sensor import NoiseModel
     from delay_tools.loop.channel import ChannelModel
+
+
+@dataclass(frozen=True)
+class FieldSpec:
+    """Type and range of one scenario field: the one validation layer (issue 12, class 4).
+
+    Attributes:
+        kind: ``float``, ``int``, ``str``, ``floats`` (a list of numbers), ``mapping``
+            (str keys; numbers, strings or nested lists of them), ``optional_str``,
+            ``optional_mapping``.
+        range: inclusive [low, high] of a number (every entry of ``floats``), or None.
+        positive: the value must also be > 0 (``duration``, ``rate_hz``).
+        unit: SI unit, for the message.
+    """
+
+    kind: str
+    range: tuple[float, float] | None = None
+    positive: bool = False
+    unit: str = ''
+
+
+def _channel_range(name: str) -> tuple[float, float]:
+    from delay_tools.loop.channel import CHANNEL_PARAMETERS
+    found = {p.name: p.range for p in CHANNEL_PARAMETERS}[name]
+    assert found is not None
+    return found
+
+
+#: Every field of :class:`Scenario` with its type and range. The plant's ranges come from
+#: :data:`delay_plant.limits.PLANT_LIMITS` (the plant node's descriptors), the delays' from
+#: the relay's table (:data:`delay_tools.loop.channel.CHANNEL_PARAMETERS`), so the command
+#: line, scenario files and node parameters share one set of limits.
+SCENARIO_FIELDS: dict[str, FieldSpec] = {
+    'model': FieldSpec('str'),
+    'model_params': FieldSpec('mapping'),
+    'rate_hz': FieldSpec('float', PLANT_LIMITS['rate_hz'], positive=True, unit='Hz'),
+    'substeps': FieldSpec('int', PLANT_LIMITS['substeps']),
+    'duration': FieldSpec('float', PLANT_LIMITS['duration'], positive=True, unit='s'),
+    'initial_position': FieldSpec('floats', PLANT_LIMITS['initial_state'], unit='rad'),
+    'initial_velocity': FieldSpec('floats', PLANT_LIMITS['initial_state'], unit='rad/s'),
+    'effort_limit': FieldSpec('floats', PLANT_LIMITS['effort_limit']),
+    'delay': FieldSpec('float', _channel_range('delay'), unit='s'),
+    'controller': FieldSpec('str'),
+    'controller_params': FieldSpec('mapping'),
+    'channel': FieldSpec('mapping'),
+    'command_delay': FieldSpec('float', _channel_range('delay'), unit='s'),
+    'noise': FieldSpec('mapping'),
+    'controller_model_params': FieldSpec('optional_mapping'),
+    'gains_file': FieldSpec('optional_str'),
+}
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _check_number(name: str, value: Any, spec: FieldSpec) -> None:
+    unit = f' {spec.unit}' if spec.unit else ''
+    if not _is_number(value):
+        raise ScenarioError(f'{name} must be a number{unit}, got {type(value).__name__} '
+                            f'{value!r}')
+    if not math.isfinite(value):
+        raise ScenarioError(f'{name} must be finite, got {value!r}')
+    if spec.kind == 'int' and not isinstance(value, int):
+        raise ScenarioError(f'{name} must be an integer, got {value!r}')
+    if spec.positive and not value > 0:
+        raise ScenarioError(f'{name} must be > 0{unit}, got {value!r}')
+    if spec.range is not None and not spec.range[0] <= value <= spec.range[1]:
+        low, high = spec.range
+        raise ScenarioError(f'{name} must be in [{low:g}, {high:g}]{unit}, got {value!r}')
+
+
+def _check_value(name: str, value: Any, depth: int = 0) -> None:
+    """A mapping entry: a finite number, a string, or a (nested) list of those."""
+    if isinstance(value, str):
+        return
+    if _is_number(value):
+        if not math.isfinite(value):
+            raise ScenarioError(f'{name} must be finite, got {value!r}')
+        return
+    if isinstance(value, (list, tuple)) and depth < 3:
+        for k, item in enumerate(value):
+            _check_value(f'{name}[{k}]', item, depth + 1)
+        return
+    raise ScenarioError(f'{name} must be a number, a string or a list of numbers, got '
+                        f'{type(value).__name__} {value!r}')
+
+
+def check_fields(scenario: Any) -> None:
+    """Check type, finiteness and range of every field of ``scenario`` (:data:`SCENARIO_FIELDS`).
+
+    Raises:
+        ScenarioError: naming the first bad field and its value.
+    """
+    for name, spec in SCENARIO_FIELDS.items():
+        value = getattr(scenario, name)
+        kind = spec.kind
+        if kind.startswith('optional_'):
+            if value is None:
+                continue
+            kind = kind[len('optional_'):]
+        if kind in ('float', 'int'):
+            _check_number(name, value, spec)
+        elif kind == 'str':
+            if not isinstance(value, str) or not value:
+                raise ScenarioError(f'{name} must be a non-empty string, got '
+                                    f'{type(value).__name__} {value!r}')
+        elif kind == 'floats':
+            if not isinstance(value, (list, tuple)) or not value:
+                raise ScenarioError(f'{name} must be a non-empty list of numbers, got '
+                                    f'{type(value).__name__} {value!r}')
+            for k, item in enumerate(value):
+                _check_number(f'{name}[{k}]', item, spec)
+        elif kind == 'mapping':
+            if not isinstance(value, dict):
+                raise ScenarioError(f'{name} must be a mapping, got {type(value).__name__} '
+                                    f'{value!r}')
+            for key, item in value.items():
+                if not isinstance(key, str):
+                    raise ScenarioError(f'{name}: keys must be strings, got {key!r}')
+                _check_value(f'{name}.{key}', item)
 
 
 @dataclass(frozen=True)
@@ -62,14 +185,9 @@ class Scenario:
     gains_file: str | None = None
 
     def __post_init__(self) -> None:
-        if not self.duration > 0:
-            raise ScenarioError(f'duration must be > 0 s, got {self.duration!r}')
-        if not self.delay >= 0:
-            raise ScenarioError(f'delay must be >= 0 s, got {self.delay!r}')
-        if not self.command_delay >= 0:
-            raise ScenarioError(f'command_delay must be >= 0 s, got {self.command_delay!r}')
-        if not self.rate_hz > 0:
-            raise ScenarioError(f'rate_hz must be > 0, got {self.rate_hz!r}')
+        check_fields(self)
+        self.channel_model()  # the channel's own ranges (CHANNEL_PARAMETERS)
+        self.noise_model()    # the sensor's (delay_plant.limits)
 
     def channel_model(self) -> ChannelModel:
         """The relay's channel model (``delay`` is the scenario's)."""
@@ -90,11 +208,11 @@ class Scenario:
         from delay_plant.errors import ModelError
         from delay_plant.sensor import NoiseModel
         params = dict(self.noise)
-        if 'windows' in params:
-            params['windows'] = tuple(tuple(float(v) for v in w) for w in params['windows'])
         try:
+            if 'windows' in params:
+                params['windows'] = tuple(tuple(float(v) for v in w) for w in params['windows'])
             return NoiseModel(**params)
-        except TypeError as exc:
+        except (TypeError, ValueError) as exc:
             raise ScenarioError(f'noise: {exc}') from None
         except ModelError as exc:
             raise ScenarioError(f'noise: {exc}') from None
@@ -141,20 +259,14 @@ class Scenario:
         for key in ('initial_position', 'initial_velocity', 'effort_limit'):
             if key in clean:
                 value = clean[key]
-                if isinstance(value, (int, float)):
+                if _is_number(value):
                     value = [value]
-                try:
-                    clean[key] = tuple(float(v) for v in value)
-                except (TypeError, ValueError):
-                    raise ScenarioError(f'{source}: {key} must be a list of numbers, got {value!r}') \
-                        from None
+                if isinstance(value, list):
+                    value = tuple(value)
+                clean[key] = value  # entries are checked by check_fields
         for key in ('rate_hz', 'duration', 'delay', 'command_delay'):
-            if key in clean:
-                try:
-                    clean[key] = float(clean[key])
-                except (TypeError, ValueError):
-                    raise ScenarioError(f'{source}: {key} must be a number, got {clean[key]!r}') \
-                        from None
+            if key in clean and _is_number(clean[key]):
+                clean[key] = float(clean[key])
         return cls(**clean)
 
     @classmethod
