@@ -1,0 +1,76 @@
+"""``run`` and ``sim`` refuse every bad number up front: exit 2, one line, no traceback, no bag.
+
+The table is generated from the parsers themselves (every option of type float or int), so an
+option added later is covered too; the values are the ones that used to overflow
+(inf, 1e400, 1e308), NaN, and ones a node would only refuse after start-up (1e10 s, 1e9 Hz, a
+20-digit seed).
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import pytest
+
+from delay_tools.cli import run as run_command
+from delay_tools.cli import sim as sim_command
+from delay_tools.cli.main import main
+
+BAD = ['inf', '-inf', 'nan', '1e400', '1e308', '-1e308', '1e10', '12345678901234567890']
+
+
+def numeric_options(add_parser) -> list[str]:
+    sub = argparse.ArgumentParser().add_subparsers()
+    parser = add_parser(sub)
+    return [a.option_strings[-1] for a in parser._actions
+            if a.option_strings and a.type in (float, int)
+            and a.dest not in ('max_watchdog_fraction', 'max_rejected_fraction')]
+
+
+RUN_OPTIONS = numeric_options(run_command.add_parser)
+SIM_OPTIONS = numeric_options(sim_command.add_parser)
+CASES = [('run', o, v) for o in RUN_OPTIONS for v in BAD] + \
+    [('sim', o, v) for o in SIM_OPTIONS for v in BAD]
+
+
+def test_the_table_covers_the_options_of_the_issue() -> None:
+    for option in ('--duration', '--delay', '--rate', '--command-delay', '--jitter', '--seed'):
+        assert option in RUN_OPTIONS and option in SIM_OPTIONS
+
+
+@pytest.mark.parametrize('command,option,value', CASES)
+def test_bad_numbers_are_refused_up_front(command, option, value, tmp_path, capsys) -> None:
+    out = tmp_path / 'bag'
+    argv = [command, option, value] + (['--out', str(out), '--no-analysis'] if command == 'run'
+                                       else [])
+    try:
+        code = main(argv)
+    except SystemExit as exc:  # argparse: not a number of the option's type
+        code = exc.code
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert 'Traceback' not in err and err.strip()
+    assert not out.exists()
+
+
+@pytest.mark.parametrize('command', ['run', 'sim'])
+def test_a_directory_or_binary_scenario_is_refused(command, tmp_path, capsys) -> None:
+    binary = tmp_path / 'b.yaml'
+    binary.write_bytes(b'\x89PNG\r\n\x1a\n\xff\xfe')
+    for scenario, text in ((tmp_path, 'is a directory'), (binary, 'not UTF-8')):
+        assert main([command, '--scenario', str(scenario)]) == 2
+        assert text in capsys.readouterr().err
+
+
+def test_bench_refuses_zero_steps_and_repeats(capsys) -> None:
+    for argv in (['bench', '--steps', '0'], ['bench', '--repeats', '0']):
+        with pytest.raises(SystemExit) as exc:
+            main(argv)
+        assert exc.value.code == 2
+        assert 'must be >= 1' in capsys.readouterr().err
+
+
+def test_analyze_refuses_a_huge_window(tmp_path, capsys) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(['analyze', str(tmp_path), '--window', '1e308:'])
+    assert exc.value.code == 2 and 'must be a finite time' in capsys.readouterr().err
