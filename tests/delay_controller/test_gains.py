@@ -272,3 +272,15 @@ def test_missing_matrix_and_scalar_are_named(gains_path: Path) -> None:
     with pytest.raises(GainsFileError, match=r'scalars\.r_joint2: not in the file'):
         g.scalar('r_joint2')
     assert issubclass(GainsFileError, ValueError)
+
+
+def test_a_gains_file_missing_a_gain_of_its_law_is_refused(tmp_path: Path) -> None:
+    from delay_controller.registry import params_with_gains
+    path = tmp_path / 'no_k1.yaml'
+    write_gains(path, **contents(matrices={'k2': [2.0, 53.0]}))
+    with pytest.raises(GainsFileError, match=r"matrices: missing \['k1'\]"):
+        params_with_gains(str(path), 'delay_based', 'motor_joints', JOINTS, {})
+    # set explicitly, it does not need to be in the file
+    params, _ = params_with_gains(str(path), 'delay_based', 'motor_joints', JOINTS,
+                                  {'k1': [3.0, 215.0]})
+    assert params['k1'] == [3.0, 215.0] and params['k2'] == [2.0, 53.0]

@@ -74,3 +74,29 @@ def test_analyze_refuses_a_huge_window(tmp_path, capsys) -> None:
     with pytest.raises(SystemExit) as exc:
         main(['analyze', str(tmp_path), '--window', '1e308:'])
     assert exc.value.code == 2 and 'must be a finite time' in capsys.readouterr().err
+
+
+def test_margin_refuses_an_unknown_set_parameter(capsys) -> None:
+    assert main(['margin', '--controller', 'computed_torque', '--set', 'bogus=1']) == 2
+    assert "unknown computed_torque parameter(s) ['bogus']" in capsys.readouterr().err
+
+
+def test_sim_takes_the_documented_one_value_gains_and_the_options_of_run(capsys) -> None:
+    import json
+    assert main(['sim', '--kp', '16', '--kd', '8', '--rate', '500', '--duration', '0.5',
+                 '--reference-time', 'stamp', '--json']) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out['scenario']['controller_params']['kp'] == 16.0
+    assert out['scenario']['rate_hz'] == 500.0 and out['ticks'] == 251
+
+
+def test_recover_tells_a_cli_user_the_option(tmp_path, capsys) -> None:
+    from delay_tools.bags.writer import BagWriter
+    with BagWriter(tmp_path / 'bag') as bag:
+        bag.add_topic('/clock', 'rosgraph_msgs/msg/Clock')
+    (tmp_path / 'out').mkdir()
+    (tmp_path / 'out' / 'notes.txt').write_text('keep')
+    code = main(['recover', str(tmp_path / 'bag'), '--out', str(tmp_path / 'out')])
+    err = capsys.readouterr().err
+    assert code == 1 and 'overwrite=True' not in err
+    assert (tmp_path / 'out' / 'notes.txt').read_text() == 'keep'

@@ -51,6 +51,7 @@ class ParameterSpec:
         range: (min, max) of the value or of every entry, either end None for unbounded; None for
             no numeric range.
         per_joint: a scalar given in a scenario stands for the same value on every joint.
+        gain: one of the gains a gains file of the law must hold (unless set explicitly).
     """
 
     name: str
@@ -60,6 +61,7 @@ class ParameterSpec:
     description: str
     range: tuple[float | None, float | None] | None = None
     per_joint: bool = False
+    gain: bool = False
 
 
 @dataclass(frozen=True)
@@ -162,8 +164,10 @@ _LAW_LIST = (
         summary='computed torque on the delayed state (the standard controller)'),
     LawSpec(
         'delay_based',
-        (ParameterSpec('k1', 'float_list', _PUMA_K1, 'V/rad', 'gain on e(t)', per_joint=True),
-         ParameterSpec('k2', 'float_list', _PUMA_K2, 'V/rad', 'gain on e(t - h)', per_joint=True),
+        (ParameterSpec('k1', 'float_list', _PUMA_K1, 'V/rad', 'gain on e(t)', per_joint=True,
+                       gain=True),
+         ParameterSpec('k2', 'float_list', _PUMA_K2, 'V/rad', 'gain on e(t - h)', per_joint=True,
+                       gain=True),
          ParameterSpec('h', 'float', float(PUMA_DELAY), 's',
                        'intentional delay (a multiple of the period)', _POSITIVE),
          _RATE, *_TRAPEZOID),
@@ -182,7 +186,7 @@ _LAW_LIST = (
         'lmi_nonminimal',
         (ParameterSpec('K', 'float_list', list(_K_PD), '',
                        'gain K (m x 2m row-major, or [-kp, -kd]); u = K e, so a stabilising K '
-                       'is negative'),
+                       'is negative', gain=True),
          ParameterSpec('variant', 'str', 'planar', '',
                        "non-minimal model variant, '3d' or 'planar'"),
          ParameterSpec('inertia_fill', 'str', 'isotropic', '',
@@ -208,7 +212,7 @@ _LAW_LIST = (
         'joint_feedforward',
         (ParameterSpec('K', 'float_list', list(_K_PD), '',
                        'gain K (n x 2n row-major, [-kp, -kd] or [-kp_1..-kp_n, -kd_1..-kd_n]); '
-                       'u = K e, so a stabilising K is negative'),
+                       'u = K e, so a stabilising K is negative', gain=True),
          _reference('bahrami', ('bahrami',))),
         needs_rate=False, gains_law='joint_feedforward', models=('arm2dof',),
         builder=joint_feedforward.build,
@@ -349,4 +353,13 @@ def params_with_gains(path: str, law: str, model: str, joint_names: Any,
     if not taken:
         raise LawError(f'gains file {path} holds no parameter of {law!r} '
                        f'(it takes {sorted(accepted)})')
+    spec = law_spec(law)
+    if spec.gains_law is not None:
+        # A law designed by a gains tool takes all its gains (ParameterSpec.gain) from
+        # the file or the caller: a gain missing from both would silently be the default.
+        gain_names = {p.name for p in spec.parameters if p.gain}
+        missing = sorted(gain_names - set(taken) - set(explicit))
+        if missing:
+            raise GainsFileError(f'{path}: matrices: missing {missing} ({law!r} takes its gains '
+                                 f'{sorted(gain_names)} from the file; none may default)')
     return merged, gains

@@ -356,7 +356,7 @@ class PlantNode(Node):
                 raise CommandError(f'/effort_controller/commands {data} exceeds max_abs_command '
                                    f'{self.max_abs_command:g}')
         except CommandError as exc:
-            self.protocol.rejected += 1
+            self.protocol.refused(str(exc))
             self.get_logger().warn(f'rejected command: {exc}', throttle_duration_sec=1.0)
             return
         self._apply_command(self.protocol.t_ns, effort)
@@ -370,7 +370,7 @@ class PlantNode(Node):
         try:
             stamp_ns, effort = self._parse_command(msg)
         except CommandError as exc:
-            self.protocol.rejected += 1
+            self.protocol.refused(str(exc))
             self.get_logger().warn(f'rejected command: {exc}', throttle_duration_sec=1.0)
             return
         self._apply_command(stamp_ns, effort)
@@ -385,7 +385,7 @@ class PlantNode(Node):
         try:
             more = self.protocol.accept(stamp_ns)
         except CommandError as exc:  # for another tick: refused and counted, the run goes on
-            self.protocol.rejected += 1
+            self.protocol.refused(str(exc))
             self.get_logger().warn(f'rejected command: {exc}', throttle_duration_sec=1.0)
             return
         if not more:

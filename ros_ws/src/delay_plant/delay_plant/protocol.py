@@ -59,6 +59,8 @@ class PlantProtocol:
         published: ticks published.
         rejected: commands rejected (counted by the node).
         stamps_rejected: of those, commands refused for a stamp beyond ``max_stamp_lead_ns``.
+        last_rejection: why the latest command was refused (the deadline error quotes it: a
+            controller whose commands are all absurd is not "silent").
         last_command_tick: realtime: tick of the latest valid command.
         watchdog_active: realtime: the safe effort is applied.
         watchdog_episodes: realtime: times the watchdog took over.
@@ -82,6 +84,7 @@ class PlantProtocol:
     published: int = 0
     rejected: int = 0
     stamps_rejected: int = 0
+    last_rejection: str = ''
     last_command_tick: int = 0
     watchdog_active: bool = False
     watchdog_episodes: int = 0
@@ -113,6 +116,11 @@ class PlantProtocol:
         self.deadline = now + self.command_timeout
 
     # -- lockstep ------------------------------------------------------------------------------
+    def refused(self, reason: str) -> None:
+        """A command was refused for ``reason``: count it and keep the reason."""
+        self.rejected += 1
+        self.last_rejection = reason
+
     def check_stamp_lead(self, stamp_ns: int) -> None:
         """Refuse a command stamped more than ``max_stamp_lead_ns`` after the current tick.
 
@@ -159,7 +167,11 @@ class PlantProtocol:
         """Lockstep: the error text when the awaited command is late at wall time ``now`` (s)."""
         if not (self.awaiting and now > self.deadline):
             return None
-        refused = f' ({self.rejected} commands refused so far)' if self.rejected else ''
+        refused = ''
+        if self.rejected:
+            refused = f' ({self.rejected} commands refused so far'
+            refused += f'; the last: {self.last_rejection})' if self.last_rejection else ')'
+
         return (f'lockstep: no /joint_command for tick {self.tick} (t = '
                 f'{seconds_from_ns(self.t_ns):.6f} s) within {self.command_timeout} s: '
                 f'{self.silent_node()} is silent{refused}')

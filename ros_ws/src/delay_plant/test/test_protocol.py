@@ -278,3 +278,9 @@ def test_deadline_text_counts_the_refused_commands() -> None:
     p.tick_published(now=0.0)
     p.rejected = 2
     assert p.deadline_missed(5.0).endswith('is silent (2 commands refused so far)')
+    # a law whose every command is absurd (K = 1e308) is reported as such, not only "silent"
+    p.refused('/joint_command effort [1e+308, 0.0] exceeds max_abs_command 1e+06')
+    assert p.rejected == 3
+    assert p.deadline_missed(5.0).endswith(
+        '(3 commands refused so far; the last: /joint_command effort [1e+308, 0.0] exceeds '
+        'max_abs_command 1e+06)')

@@ -344,8 +344,10 @@ def _check_output_dir(path: Path | None, option: str) -> str | None:
 def _analyze_main(args: argparse.Namespace) -> int:
     bag = Path(args.bag)
     if not bag.exists():
+        # exit codes: 2 = the command line itself is wrong; 1 = a bag it names cannot be used
+        # (missing, empty, not a bag, corrupt) or the work failed (README "What the tool refuses")
         print(f'analyze: bag {str(bag)!r} does not exist', file=sys.stderr)
-        return 2
+        return 1
     report = None
     if args.report is not None:
         report = report_dir(bag) if args.report == '' else Path(args.report)
@@ -385,7 +387,7 @@ def _compare_main(args: argparse.Namespace) -> int:
         return 2
     if missing := [b for b in args.bags if not Path(b).exists()]:
         print(f'compare: bag(s) do not exist: {", ".join(missing)}', file=sys.stderr)
-        return 2
+        return 1  # a bag that cannot be used: 1, like a corrupt one
     if (problem := _check_output_dir(args.plots, '--plots')) is not None:
         print(f'compare: {problem}', file=sys.stderr)
         return 2

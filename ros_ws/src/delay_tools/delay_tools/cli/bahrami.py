@@ -266,6 +266,12 @@ def _margin(args: argparse.Namespace) -> int:
     from delay_tools.dde.margin import computed_torque_margin, exact_delay_margin
     from delay_tools.design.margins import frozen_margin, gains_file_params, linear_matrices, sim_margin
     params = _parse_sets(args.set)
+    from delay_controller.registry import law_defaults
+    known = law_defaults(args.controller)
+    unknown = sorted(set(params) - set(known))
+    if unknown:
+        raise ArgumentProblem(f'--set: unknown {args.controller} parameter(s) {unknown}; known: '
+                              f'{sorted(known)}')
     if args.gains and args.controller not in ('lmi_nonminimal', 'joint_feedforward'):
         raise ArgumentProblem('--gains is only used with --controller lmi_nonminimal or '
                               'joint_feedforward')

@@ -21,7 +21,9 @@ def recover_main(args: Any) -> int:
     try:
         report = recover(args.bag, args.out, overwrite=args.overwrite)
     except BagError as exc:
-        print(f'recover: {exc}', file=sys.stderr)
+        # the library speaks of its keyword argument; a CLI user has the option
+        text = str(exc).replace('pass overwrite=True', 'pass --overwrite')
+        print(f'recover: {text}', file=sys.stderr)
         return 1
     if args.json:
         print(json.dumps(report.to_dict(), sort_keys=True))

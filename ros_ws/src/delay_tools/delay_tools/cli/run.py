@@ -72,7 +72,8 @@ def main(argv: Sequence[str] | None, *, parser: argparse.ArgumentParser) -> int:
               f'-> {bag}', file=sys.stderr)
         result = launch(scenario, bag, overwrite=args.overwrite, mode=args.mode)
     except (DelayToolsError, ValueError) as exc:
-        print(f'run: {exc}', file=sys.stderr)
+        print(f"run: {str(exc).replace('pass overwrite=True', 'pass --overwrite')}",
+              file=sys.stderr)
         return 2
     if not result.ok:
         print(f'run: failed ({result.failed or "a node failed"}), exit codes '

@@ -610,8 +610,11 @@ def test_cli_compare(tmp_path: Path, run_bag: Path, capsys: pytest.CaptureFixtur
 
 def test_cli_errors_and_exit_codes(tmp_path: Path, run_bag: Path,
                                    capsys: pytest.CaptureFixture[str]) -> None:
-    assert _cli(['analyze', str(tmp_path / 'missing')]) == 2
+    # one rule: a bag that cannot be used (missing, corrupt, empty) exits 1
+    assert _cli(['analyze', str(tmp_path / 'missing')]) == 1
     assert 'does not exist' in capsys.readouterr().err
+    assert _cli(['compare', str(tmp_path / 'missing'), str(run_bag)]) == 1
+    assert 'do not exist' in capsys.readouterr().err
     with pytest.raises(SystemExit) as exc:
         _parser().parse_args(['analyze', str(run_bag), '--window', '5:1'])
     assert exc.value.code == 2
