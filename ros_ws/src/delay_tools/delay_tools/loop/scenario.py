@@ -83,7 +83,9 @@ def _check_number(name: str, value: Any, spec: FieldSpec) -> None:
         raise ScenarioError(f'{name} must be > 0{unit}, got {value!r}')
     if spec.range is not None and not spec.range[0] <= value <= spec.range[1]:
         low, high = spec.range
-        raise ScenarioError(f'{name} must be in [{low:g}, {high:g}]{unit}, got {value!r}')
+        side = f'>= {low:g}' if value < low else f'<= {high:g}'
+        raise ScenarioError(f'{name} must be {side}{unit} (range [{low:g}, {high:g}]), got '
+                            f'{value!r}')
 
 
 def _check_value(name: str, value: Any, depth: int = 0) -> None:
