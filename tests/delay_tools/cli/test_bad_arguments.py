@@ -41,8 +41,8 @@ def test_the_table_covers_the_options_of_the_issue() -> None:
 @pytest.mark.parametrize('command,option,value', CASES)
 def test_bad_numbers_are_refused_up_front(command, option, value, tmp_path, capsys) -> None:
     out = tmp_path / 'bag'
-    argv = [command, option, value] + (['--out', str(out), '--no-analysis'] if command == 'run'
-                                       else [])
+    argv = [command, f'{option}={value}'] + (['--out', str(out), '--no-analysis']
+                                             if command == 'run' else [])
     try:
         code = main(argv)
     except SystemExit as exc:  # argparse: not a number of the option's type
@@ -100,3 +100,17 @@ def test_recover_tells_a_cli_user_the_option(tmp_path, capsys) -> None:
     err = capsys.readouterr().err
     assert code == 1 and 'overwrite=True' not in err
     assert (tmp_path / 'out' / 'notes.txt').read_text() == 'keep'
+
+
+@pytest.mark.parametrize('option', ['--rate', '--duration'])
+@pytest.mark.parametrize('value', BAD)
+def test_margin_sim_refuses_bad_numbers(option, value, capsys) -> None:
+    code = main(['margin', '--controller', 'computed_torque', '--sim', f'{option}={value}'])
+    err = capsys.readouterr().err
+    assert code == 2 and 'Traceback' not in err and err.startswith('margin: ')
+
+
+def test_an_integer_channel_param_is_parsed_as_one(capsys) -> None:
+    import json
+    assert main(['sim', '--channel-param', 'seed=3', '--duration', '0.1', '--json']) == 0
+    assert json.loads(capsys.readouterr().out)['scenario']['channel']['seed'] == 3

@@ -300,6 +300,8 @@ def _margin(args: argparse.Namespace) -> int:
             sim_params.setdefault('rate_hz', args.rate)
         if not (args.duration > 2 * SIM_WINDOW):
             raise ArgumentProblem(f'--duration must be > {2 * SIM_WINDOW:g} s')
+        from delay_tools.loop.scenario import Scenario
+        Scenario(rate_hz=args.rate, duration=args.duration)  # the schema's limits, up front
         from delay_controller.errors import GainsFileError, LawError
         if args.gains:
             # the bisection runs the file's K at every delay it tries: hand K over as a

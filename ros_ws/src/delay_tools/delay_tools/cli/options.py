@@ -50,7 +50,7 @@ def channel_options(args: argparse.Namespace) -> dict[str, Any]:
     """The channel entries given on the command line (keys of the scenario's ``channel``).
 
     The named options first, then every ``--channel-param KEY=VALUE`` (VALUE a number if it
-    parses as one, else the string).
+    parses as one, an integer for an integer parameter such as ``seed``, else the string).
 
     Raises:
         ValueError: a ``--channel-param`` without ``=``.
@@ -60,12 +60,13 @@ def channel_options(args: argparse.Namespace) -> dict[str, Any]:
         value = getattr(args, parameter.name, None) if parameter.option else None
         if value is not None:
             channel[parameter.field] = value
+    integer = {p.field for p in CHANNEL_PARAMETERS if p.type is int}
     for item in getattr(args, 'channel_param', []):
         key, sep, value = item.partition('=')
         if not sep:
             raise ValueError(f'--channel-param expects KEY=VALUE, got {item!r}')
         try:
-            channel[key] = float(value)
+            channel[key] = int(value) if key in integer else float(value)
         except ValueError:
             channel[key] = value
     return channel
