@@ -45,7 +45,8 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from .errors import CommandError, LockstepError, PlantError
+from .errors import CommandError, PlantError
+from .limits import PLANT_LIMITS
 from .model_parameters import declare_model_parameters, model_overrides
 from .models import make_model
 from .plant import PlantStepper
@@ -61,7 +62,13 @@ from .ros_common import (
     steady_clock,
 )
 from .sensor import NoiseModel, NoiseSource
-from .timebase import ns_from_seconds, rate_from_period_ns, seconds_from_ns
+from .timebase import (
+    MAX_STAMP_LEAD_RANGE,
+    MAX_STAMP_LEAD_S,
+    ns_from_seconds,
+    rate_from_period_ns,
+    seconds_from_ns,
+)
 
 
 def _descriptor(description: str, *, read_only: bool = True, float_range: tuple | None = None,
@@ -85,10 +92,11 @@ class PlantNode(Node):
         p('model', 'arm2dof', _descriptor('plant model: arm2dof'))
         p('mode', 'lockstep', _descriptor('lockstep (wait for each command) or realtime'))
         p('rate_hz', 1000.0, _descriptor('control and measurement rate, Hz',
-                                          float_range=(1.0, 100000.0)))
-        p('substeps', 1, _descriptor('RK4 sub-steps per control period', int_range=(1, 1000)))
+                                          float_range=PLANT_LIMITS['rate_hz']))
+        p('substeps', 1, _descriptor('RK4 sub-steps per control period',
+                                     int_range=PLANT_LIMITS['substeps']))
         p('duration', 10.0, _descriptor('simulated time to run, s (the plant then stops)',
-                                         float_range=(0.0, 1.0e7)))
+                                         float_range=PLANT_LIMITS['duration']))
         p('initial_position', [0.0, 0.0], _descriptor('q(0), rad'))
         p('initial_velocity', [0.0, 0.0], _descriptor('qd(0), rad/s'))
         p('effort_limit', [50.0, 50.0], _descriptor(
@@ -111,6 +119,10 @@ class PlantNode(Node):
         p('max_command_age', 1.0, _descriptor(
             'realtime: commands stamped more than this before now are rejected, s',
             float_range=(0.0, 1.0e6)))
+        p('max_stamp_lead', MAX_STAMP_LEAD_S, _descriptor(
+            'commands stamped more than this after the current tick are refused as forged and '
+            'counted (stamps_rejected), never taken as a tick\'s answer, s',
+            float_range=MAX_STAMP_LEAD_RANGE))
         p('watchdog_periods', 50, _descriptor(
             'realtime: periods without a valid command before the safe effort is applied',
             int_range=(1, 1000000)))
@@ -130,12 +142,15 @@ class PlantNode(Node):
         declare_model_parameters(self)
         p('noise', 'none', _descriptor('position measurement noise: none, chirp or white'))
         p('noise_amplitude', 0.03, _descriptor('chirp amplitude / white standard deviation, rad',
-                                               float_range=(0.0, 1.0e3)))
-        p('noise_f0', 1.0, _descriptor('chirp start frequency, Hz', float_range=(1e-6, 1e6)))
-        p('noise_f1', 100.0, _descriptor('chirp end frequency, Hz', float_range=(1e-6, 1e6)))
+                                               float_range=PLANT_LIMITS['noise_amplitude']))
+        p('noise_f0', 1.0, _descriptor('chirp start frequency, Hz',
+                                        float_range=PLANT_LIMITS['noise_f0']))
+        p('noise_f1', 100.0, _descriptor('chirp end frequency, Hz',
+                                          float_range=PLANT_LIMITS['noise_f1']))
         p('noise_windows', [-1.0, -1.0], _descriptor(
             'noise time windows [start0, end0, start1, end1, ...] s; [-1.0, -1.0] = whole run'))
-        p('noise_seed', 0, _descriptor('seed of the white noise generator', int_range=(0, 2**31)))
+        p('noise_seed', 0, _descriptor('seed of the white noise generator',
+                                       int_range=PLANT_LIMITS['noise_seed']))
 
         gp = self.get_parameter
         model_name = str(gp('model').value)
@@ -180,7 +195,8 @@ class PlantNode(Node):
             command_pairing=str(gp('command_pairing').value),
             command_topic=self.command_topic,
             watchdog_periods=int(gp('watchdog_periods').value),
-            max_command_age_ns=ns_from_seconds(float(gp('max_command_age').value)))
+            max_command_age_ns=ns_from_seconds(float(gp('max_command_age').value)),
+            max_stamp_lead_ns=ns_from_seconds(float(gp('max_stamp_lead').value)))
         self.command_source = str(gp('command_source').value)
         if self.command_source not in ('joint_command', 'effort_controller'):
             raise PlantError(f"parameter command_source must be 'joint_command' or "
@@ -324,6 +340,7 @@ class PlantNode(Node):
             raise CommandError(f'/joint_command effort {effort} exceeds max_abs_command '
                                f'{self.max_abs_command:g} (absurd, not saturated)')
         stamp_ns = ns_from_stamp(msg.header.stamp)
+        self.protocol.check_stamp_lead(stamp_ns)
         if self.mode == 'realtime':
             self.protocol.check_command_stamp(stamp_ns)
         return stamp_ns, effort
@@ -350,7 +367,7 @@ class PlantNode(Node):
                 raise CommandError(f'/effort_controller/commands {data} exceeds max_abs_command '
                                    f'{self.max_abs_command:g}')
         except CommandError as exc:
-            self.protocol.rejected += 1
+            self.protocol.refused(str(exc))
             self.get_logger().warn(f'rejected command: {exc}', throttle_duration_sec=1.0)
             return
         self._apply_command(self.protocol.t_ns, effort)
@@ -364,7 +381,7 @@ class PlantNode(Node):
         try:
             stamp_ns, effort = self._parse_command(msg)
         except CommandError as exc:
-            self.protocol.rejected += 1
+            self.protocol.refused(str(exc))
             self.get_logger().warn(f'rejected command: {exc}', throttle_duration_sec=1.0)
             return
         self._apply_command(stamp_ns, effort)
@@ -378,8 +395,9 @@ class PlantNode(Node):
             return
         try:
             more = self.protocol.accept(stamp_ns)
-        except LockstepError as exc:
-            self._fail(str(exc))
+        except CommandError as exc:  # for another tick: refused and counted, the run goes on
+            self.protocol.refused(str(exc))
+            self.get_logger().warn(f'rejected command: {exc}', throttle_duration_sec=1.0)
             return
         if not more:
             self._finish()
@@ -390,6 +408,8 @@ class PlantNode(Node):
         self._publish_tick()
 
     def _realtime_step(self) -> None:
+        if self.finished.done():  # the timer may fire once more before the node stops
+            return
         safe, took_over = self.protocol.period_started(time.monotonic(), self.safe_effort)
         if took_over is not None:
             self.get_logger().warn(took_over)

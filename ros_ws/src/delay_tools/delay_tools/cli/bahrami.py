@@ -266,6 +266,12 @@ def _margin(args: argparse.Namespace) -> int:
     from delay_tools.dde.margin import computed_torque_margin, exact_delay_margin
     from delay_tools.design.margins import frozen_margin, gains_file_params, linear_matrices, sim_margin
     params = _parse_sets(args.set)
+    from delay_controller.registry import law_defaults
+    known = law_defaults(args.controller)
+    unknown = sorted(set(params) - set(known))
+    if unknown:
+        raise ArgumentProblem(f'--set: unknown {args.controller} parameter(s) {unknown}; known: '
+                              f'{sorted(known)}')
     if args.gains and args.controller not in ('lmi_nonminimal', 'joint_feedforward'):
         raise ArgumentProblem('--gains is only used with --controller lmi_nonminimal or '
                               'joint_feedforward')
@@ -294,6 +300,8 @@ def _margin(args: argparse.Namespace) -> int:
             sim_params.setdefault('rate_hz', args.rate)
         if not (args.duration > 2 * SIM_WINDOW):
             raise ArgumentProblem(f'--duration must be > {2 * SIM_WINDOW:g} s')
+        from delay_tools.loop.scenario import Scenario
+        Scenario(rate_hz=args.rate, duration=args.duration)  # the schema's limits, up front
         from delay_controller.errors import GainsFileError, LawError
         if args.gains:
             # the bisection runs the file's K at every delay it tries: hand K over as a

@@ -10,6 +10,7 @@ from delay_tools import progress
 from delay_tools.cli import run as run_command
 from delay_tools.cli import sim as sim_command
 from delay_tools.cli import sweep as sweep_command
+from delay_tools.cli.options import positive_int
 
 #: Commands that can take more than a few seconds: they show a progress bar on a terminal.
 LONG_COMMANDS = frozenset({'reproduce', 'experiment', 'margin', 'lmi', 'design', 'recover',
@@ -30,11 +31,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     bench_p.add_argument('suite', nargs='?', default='graph', choices=('graph', 'sweep'),
                          help='graph (default): the graph cases; sweep: the batched simulator '
                          'and the sweep engines on the 40 x 40 delay x wn map')
-    bench_p.add_argument('--size', type=int, help='sweep: grid points per axis (40)')
+    bench_p.add_argument('--size', type=positive_int, help='sweep: grid points per axis (40)')
     bench_p.add_argument('--duration', type=float, help='sweep: simulated time per point, s (10)')
     bench_p.add_argument('--no-dask', action='store_true', help='sweep: skip the Dask cluster')
-    bench_p.add_argument('--steps', type=int, default=3000, help='ticks per measurement')
-    bench_p.add_argument('--repeats', type=int, default=3, help='repetitions (medians reported)')
+    bench_p.add_argument('--steps', type=positive_int, default=3000,
+                         help='ticks per measurement (>= 1)')
+    bench_p.add_argument('--repeats', type=positive_int, default=3,
+                         help='repetitions (medians reported; >= 1)')
     bench_p.add_argument('--json', action='store_true', help='print one JSON object')
     bench_p.add_argument('--cases', help='comma-separated subset, e.g. '
                          'multiprocess_graph,multiprocess_floor (default: all)')

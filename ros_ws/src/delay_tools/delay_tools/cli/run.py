@@ -11,17 +11,10 @@ from typing import Sequence
 
 from delay_controller.errors import ControllerError
 from delay_plant.errors import PlantError
-from delay_tools.cli.options import (
-    CONTROLLER_CHOICES,
-    MODEL_CHOICES,
-    add_channel_arguments,
-    channel_options,
-    given,
-    per_joint,
-)
+from delay_tools.analysis.loop_health import MAX_REJECTED_FRACTION, MAX_WATCHDOG_FRACTION
+from delay_tools.cli.options import add_scenario_arguments, scenario_from_args
 from delay_tools.errors import DelayToolsError
 from delay_tools.launch.launcher import check_scenario, child_environment, default_bag_path, launch
-from delay_tools.loop.scenario import Scenario, default_scenario, override_scenario
 
 #: Verdicts of a run the analysis cannot judge (:mod:`delay_tools.analysis.validity`): exit 1.
 UNJUDGEABLE = ('invalid', 'incomplete')
@@ -32,23 +25,10 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p = sub.add_parser('run', help='run one experiment through the ROS graph and record it',
                        description='Start recorder, relay, controller and plant as separate '
                        'processes (lockstep), record a rosbag2 MCAP bag, print a summary.')
-    p.add_argument('--scenario', help='scenario YAML (default: the built-in default experiment)')
-    p.add_argument('--duration', type=float, help='simulated time, s (default 10)')
-    p.add_argument('--delay', type=float, help='measurement delay d, s (default 0.1)')
-    p.add_argument('--rate', type=float, help='control rate, Hz (default 1000)')
     p.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep',
                    help='lockstep (deterministic, default) or realtime (wall-clock timer, ZOH, '
                    'watchdog)')
-    p.add_argument('--controller', choices=CONTROLLER_CHOICES,
-                   help='control law (default from the scenario: computed_torque)')
-    p.add_argument('--model', choices=MODEL_CHOICES,
-                   help='plant model (default from the scenario: arm2dof)')
-    p.add_argument('--gains', help='gains file the law takes its gains from (from the LMI tools)')
-    p.add_argument('--kp', help='computed_torque kp, 1/s^2: one value or comma-separated per joint')
-    p.add_argument('--kd', help='computed_torque kd, 1/s: one value or comma-separated per joint')
-    p.add_argument('--reference-time', choices=('now', 'stamp'),
-                   help="compare the delayed measurement with q_r 'now' (standard) or at its stamp")
-    add_channel_arguments(p)
+    add_scenario_arguments(p)  # shared with sim
     p.add_argument('--out', help='bag directory to create (default runs/<time>_<controller>_d<d>)')
     p.add_argument('--overwrite', action='store_true', help='replace an existing bag directory')
     p.add_argument('--json', action='store_true', help='print the summary as one JSON object')
@@ -59,7 +39,22 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help='interface the Foxglove server binds to (default 127.0.0.1)')
     p.add_argument('--no-analysis', action='store_true',
                    help='skip the analysis report (<bag>_analysis/report.md + plots) at the end')
+    p.add_argument('--max-watchdog-fraction', type=float, default=MAX_WATCHDOG_FRACTION,
+                   help='exit 1 if the watchdog held the safe effort for more than this share of '
+                   f'the periods (default {MAX_WATCHDOG_FRACTION})')
+    p.add_argument('--max-rejected-fraction', type=float, default=MAX_REJECTED_FRACTION,
+                   help='exit 1 if the nodes refused more inputs than this per tick (forged '
+                   f'stamps, malformed messages; default {MAX_REJECTED_FRACTION})')
     return p
+
+
+def _health_check(bag: Path, args: argparse.Namespace) -> dict:
+    """The run's watchdog and refused-input counters against the limits (``loop_health``)."""
+    from delay_tools.analysis.loop_health import loop_health
+    from delay_tools.bags.signals import load_signals
+    return loop_health(load_signals(bag, topics=('/diagnostics',)),
+                       max_watchdog_fraction=args.max_watchdog_fraction,
+                       max_rejected_fraction=args.max_rejected_fraction).to_dict()
 
 
 def _write_report(bag: Path) -> tuple[str, dict | None]:
@@ -74,21 +69,15 @@ def _write_report(bag: Path) -> tuple[str, dict | None]:
 def main(argv: Sequence[str] | None, *, parser: argparse.ArgumentParser) -> int:
     """``python -m delay_tools run``: see ``--help``.
 
-    Exit 0 ok (also for an ``unstable`` verdict), 1 a node failed or the analysis finds the run
-    ``invalid``/``incomplete``, 2 bad input.
+    Exit 0 ok (also for an ``unstable`` verdict), 1 a node failed, the loop did not hold
+    (``loop_health``) or the analysis finds the run ``invalid``/``incomplete``, 2 bad input.
     """
     from delay_tools.analysis.summary import format_summary, summarize
     args = parser.parse_args(argv)
     # SIGTERM (a CI job's stop, `kill`) stops the nodes like Ctrl-C instead of orphaning them.
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     try:
-        scenario = Scenario.from_yaml(args.scenario) if args.scenario else default_scenario()
-        scenario = override_scenario(
-            scenario, controller_params=given(kp=per_joint(args.kp), kd=per_joint(args.kd),
-                                              reference_time=args.reference_time),
-            channel=channel_options(args), duration=args.duration, delay=args.delay,
-            rate_hz=args.rate, controller=args.controller, model=args.model,
-            gains_file=args.gains, command_delay=args.command_delay)
+        scenario = scenario_from_args(args)
         # Validate everything offline before starting processes.
         check_scenario(scenario)
         bag = Path(args.out) if args.out else default_bag_path(scenario)
@@ -102,7 +91,8 @@ def main(argv: Sequence[str] | None, *, parser: argparse.ArgumentParser) -> int:
         result = launch(scenario, bag, overwrite=args.overwrite, mode=args.mode,
                         foxglove=foxglove)
     except (DelayToolsError, ControllerError, PlantError) as exc:  # the user's input
-        print(f'run: {exc}', file=sys.stderr)
+        print(f"run: {str(exc).replace('pass overwrite=True', 'pass --overwrite')}",
+              file=sys.stderr)
         return 2
     if not result.ok:
         print(f'run: failed ({result.failed or "a node failed"}), exit codes '
@@ -110,6 +100,7 @@ def main(argv: Sequence[str] | None, *, parser: argparse.ArgumentParser) -> int:
         return 1
     summary = summarize(bag)
     summary['launch_wall_seconds'] = result.wall_seconds
+    summary['loop_health'] = _health_check(bag, args)
     if not args.no_analysis:
         # The run ends with the analysis of the bag it just wrote: report and plots beside it.
         summary['report'], summary['verdict'] = _write_report(bag)
@@ -121,6 +112,10 @@ def main(argv: Sequence[str] | None, *, parser: argparse.ArgumentParser) -> int:
             verdict = summary['verdict'] or {}
             print(f"verdict: {verdict.get('verdict')} ({verdict.get('reason')})")
             print(f"report: {summary['report']}")
+    health = summary['loop_health']
+    if not health['ok']:
+        print(f"run: the loop did not hold: {'; '.join(health['problems'])}", file=sys.stderr)
+        return 1
     judged = (summary.get('verdict') or {}).get('verdict')
     if judged in UNJUDGEABLE:
         # The nodes exited cleanly, but the bag cannot vouch for the run: not a success.
