@@ -22,7 +22,6 @@ import time
 from typing import Any, Sequence
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.duration import Duration
@@ -50,6 +49,7 @@ from .ros_common import (
     steady_clock,
 )
 from .sensor import NoiseModel, NoiseSource
+from .spinning import spin_node_until
 from .timebase import ns_from_seconds, rate_from_period_ns, seconds_from_ns
 
 
@@ -63,6 +63,10 @@ def _descriptor(description: str, *, read_only: bool = True, float_range: tuple 
         desc.integer_range = [IntegerRange(from_value=int(int_range[0]),
                                            to_value=int(int_range[1]), step=1)]
     return desc
+
+
+#: Realtime: most periods one late timer callback steps to catch up with wall time.
+MAX_CATCH_UP = 50
 
 
 class PlantNode(Node):
@@ -203,6 +207,7 @@ class PlantNode(Node):
         self._startup_began = time.monotonic()
         self._wait_timer = self.create_timer(0.01, self._wait_for_graph, clock=steady_clock())
         self._watchdog: Any = None
+        self._rt_base: float | None = None
 
     # -- the protocol's counters, as the node's attributes ---------------------------------------
     @property
@@ -379,6 +384,21 @@ class PlantNode(Node):
         self._publish_tick()
 
     def _realtime_step(self) -> None:
+        """Timer callback: step every period due by now (the first call is tick 0).
+
+        A late timer (rcl skips the periods it missed) is caught up here, at most
+        :data:`MAX_CATCH_UP` periods per call, so simulated time keeps pace with wall time.
+        """
+        now = time.monotonic()
+        if self._rt_base is None:
+            self._rt_base = now
+        due = int((now - self._rt_base) * 1e9) // self.stepper.period_ns
+        for _ in range(max(1, min(due - self.tick + 1, MAX_CATCH_UP))):
+            if self.finished.done() or not self._realtime_period():
+                return
+
+    def _realtime_period(self) -> bool:
+        """One realtime period; False once the run is finished."""
         safe, took_over = self.protocol.period_started(time.monotonic(), self.safe_effort)
         if took_over is not None:
             self.get_logger().warn(took_over)
@@ -393,6 +413,8 @@ class PlantNode(Node):
         self._publish_tick()
         if not self.protocol.period_ended():
             self._finish()
+            return False
+        return True
 
     # -- supervision ---------------------------------------------------------------------------
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
@@ -443,10 +465,12 @@ class PlantNode(Node):
 def _run(node: PlantNode) -> int:
     """Spin until the run ends; a runtime fault fails it. Exit code 0 = completed, 1 = failed."""
     try:
-        rclpy.spin_until_future_complete(node, node.finished)
+        spin_node_until(node, node.finished.done)
     except (PlantError, ValueError) as exc:  # a runtime fault: report it like any failure
         node._fail(f'runtime error: {exc}')
     ok = bool(node.finished.done() and node.finished.result())
+    if not node.context.ok():  # stopped by a signal or a shutdown: nothing to acknowledge
+        return 0 if ok else 1
     try:
         # Let reliable readers acknowledge the last samples before the publishers go away.
         for pub in (node.clock_pub, node.state_pub, node.diag_pub, node.truth_pub):

@@ -214,12 +214,22 @@ class PlantProtocol:
         return True
 
     def period_statistics(self) -> dict[str, float]:
-        """Realtime: achieved rate (Hz) and the wall-clock period's percentiles (microseconds)."""
+        """Realtime: achieved rate (Hz), the wall-clock period's percentiles (microseconds), and
+        the deadlines.
+
+        ``deadline_misses``: steps that began more than one period after their scheduled wall
+        time (first step + k periods), i.e. after the next step was due. ``periods_on_time``:
+        the fraction of periods (step to step) within half a period of the target.
+        """
         if len(self.step_wall) < 3:
             return {}
-        periods = np.diff(np.asarray(self.step_wall)) * 1e6
+        walls = np.asarray(self.step_wall)
+        periods = np.diff(walls) * 1e6
         target = self.period_ns * 1e-3
+        lateness = walls - walls[0] - np.arange(len(walls)) * (self.period_ns * 1e-9)
         return {
+            'deadline_misses': float(np.count_nonzero(lateness > self.period_ns * 1e-9)),
+            'periods_on_time': float(np.mean(np.abs(periods - target) <= 0.5 * target)),
             'achieved_rate_hz': 1e6 / float(np.mean(periods)),
             'period_p50_us': float(np.percentile(periods, 50)),
             'period_p95_us': float(np.percentile(periods, 95)),

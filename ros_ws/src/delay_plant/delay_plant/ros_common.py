@@ -2,7 +2,8 @@
 
 QoS of the loop topics, stamps <-> integer nanoseconds, the one-status diagnostics array, the
 JointState joint-name check and reorder (plant commands and controller measurements), and
-:func:`run_node`, the body of every node's ``main()``.
+:func:`run_node`, the body of every node's ``main()`` (its executor strategy is
+:mod:`delay_plant.spinning`'s).
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from .errors import JointStateError
+from .spinning import spin_node_until
 from .timebase import NS_PER_S
 
 NodeT = TypeVar('NodeT', bound=Node)
@@ -122,8 +124,11 @@ def reorder_to_joints(names: Sequence[str], joint_names: Sequence[str],
 
 
 def spin_node(node: Node) -> int:
-    """Spin ``node`` until shutdown; exit code 0."""
-    rclpy.spin(node)
+    """Spin ``node`` until shutdown with the process's executor strategy; exit code 0.
+
+    The strategy (``$DELAY_LOOP_EXECUTOR``, default ``events``) is :mod:`delay_plant.spinning`'s.
+    """
+    spin_node_until(node, lambda: False)
     return 0
 
 

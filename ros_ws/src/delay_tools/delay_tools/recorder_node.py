@@ -22,13 +22,13 @@ from typing import Any, Callable, Sequence
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.exceptions import ParameterException
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
 from delay_plant.ros_common import diagnostic_array, loop_qos, run_node, steady_clock
+from delay_plant.spinning import WaitSetSpinner, delivers_message_info, make_executor
 from delay_tools.bags.cdr import has_header_first, header_stamp_ns, import_message_type
 from delay_tools.bags.manifest import base_manifest
 from delay_tools.bags.writer import BagWriter, qos_yaml
@@ -82,12 +82,19 @@ class RecorderNode(Node):
             description='wall seconds between chunk flushes: at most this much data is lost if '
                         'the recorder is killed (recover with python -m delay_tools recover)',
             **ro))
+        self.declare_parameter('poll_period', 0.005, ParameterDescriptor(
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1.0, step=0.0)],
+            description='recorder process: wall seconds between takes of every queued message '
+                        '(batched, with the rmw message info, no wake-up per message); 0 = a '
+                        'callback per message from the process\'s executor strategy', **ro))
         self.declare_parameter('message_info', True, ParameterDescriptor(
             description='take publish/receive times from the rmw message info (rclpy\'s '
                         'EventsExecutor cannot deliver it: set false there; publish time is then '
                         'the header stamp (ns), or the receive time for types without a header)',
             **ro))
         gp = self.get_parameter
+        # The events executor cannot deliver the rmw message info (delay_plant.spinning).
+        self.with_message_info = bool(gp('message_info').value) and delivers_message_info()
         output = str(gp('output').value)
         if not output:
             raise BagError('parameter output (the bag directory) is required')
@@ -162,10 +169,32 @@ class RecorderNode(Node):
             source = header_stamp_ns(data) if stamped else received
             self._store(topic, data, received, source)
 
-        callback: Callable[..., None] = (on_message_info if self.get_parameter('message_info').value
-                                         else on_message)
+        callback: Callable[..., None] = on_message_info if self.with_message_info else on_message
         self.subs[topic] = self.create_subscription(msg_class, topic, callback, self.qos,
                                                     raw=True)
+
+    def take_pending(self) -> int:
+        """Take every message queued on the subscriptions (no callbacks) and store it.
+
+        The publish time is the source timestamp of the rmw message info (the receive time if
+        the middleware gives none), like the ``message_info`` callbacks.
+
+        Returns:
+            The number of messages taken.
+        """
+        taken = 0
+        for topic, sub in list(self.subs.items()):
+            handle, msg_type = sub.handle, sub.msg_type
+            while True:
+                item = handle.take_message(msg_type, True)
+                if item is None:
+                    break
+                data, info = item
+                received = int(info.get('received_timestamp', 0)) or time.time_ns()
+                source = int(info.get('source_timestamp', 0)) or received
+                self._store(topic, data, received, source)
+                taken += 1
+        return taken
 
     def _store(self, topic: str, data: bytes, received: int, source: int) -> None:
         self.writer.write(topic, data, received, source)
@@ -241,13 +270,18 @@ class RecorderNode(Node):
         self.writer.close()
 
 
-def drain(executor: SingleThreadedExecutor, node: RecorderNode, *, quiet: float = 0.3,
-          limit: float = 10.0) -> None:
-    """Keep taking messages until none arrived for ``quiet`` seconds (at most ``limit``)."""
+def drain(executor: Any, node: RecorderNode, *, quiet: float = 0.3,
+          limit: float = 10.0, poll: bool = False) -> None:
+    """Keep taking messages until none arrived for ``quiet`` seconds (at most ``limit``).
+
+    ``poll``: the executor runs timers only and :meth:`RecorderNode.take_pending` takes.
+    """
     start = last_change = time.monotonic()
     last = node.received
     while time.monotonic() - last_change < quiet and time.monotonic() - start < limit:
         executor.spin_once(timeout_sec=0.05)
+        if poll:
+            node.take_pending()
         if node.received != last:
             last = node.received
             last_change = time.monotonic()
@@ -260,7 +294,7 @@ def main(args: Sequence[str] | None = None) -> int:
     message already delivered to its subscriptions, then checks the counts and closes the bag.
     """
     stop = threading.Event()
-    executors: list[SingleThreadedExecutor] = []
+    executors: list[Any] = []
 
     def build() -> RecorderNode:
         for signum in (signal.SIGINT, signal.SIGTERM):
@@ -268,12 +302,22 @@ def main(args: Sequence[str] | None = None) -> int:
         return RecorderNode()
 
     def run(node: RecorderNode) -> int:
-        executor = SingleThreadedExecutor()
+        poll = float(node.get_parameter('poll_period').value)
+        # Polling: timers from a timers-only wait set, messages taken in batches every ``poll``
+        # seconds (no wake-up per message, message info kept); else one callback per message.
+        executor = WaitSetSpinner(context=node.context, subscriptions=False) if poll > 0 \
+            else make_executor(context=node.context)
         executors.append(executor)
         executor.add_node(node)
         while not node.finished.done() and not stop.is_set():
-            executor.spin_once(timeout_sec=0.05)
-        drain(executor, node, limit=float(node.get_parameter('drain_timeout').value))
+            if poll > 0:
+                executor.spin_once(timeout_sec=0.0)
+                node.take_pending()
+                time.sleep(poll)
+            else:
+                executor.spin_once(timeout_sec=0.05)
+        drain(executor, node, limit=float(node.get_parameter('drain_timeout').value),
+              poll=poll > 0)
         return 0
 
     def finish(node: RecorderNode) -> int:

@@ -12,7 +12,11 @@ from delay_tools.analysis.metrics import max_abs, rms
 from delay_tools.bags.signals import RunSignals, load_signals
 from delay_tools.errors import BagError
 
-__all__ = ['format_summary', 'summarize', 'tracking_error']
+__all__ = ['REALTIME_KEYS', 'format_summary', 'summarize', 'tracking_error']
+
+#: The plant's realtime period statistics (its final /diagnostics) the summary carries.
+REALTIME_KEYS = ('deadline_misses', 'periods_on_time', 'achieved_rate_hz', 'period_p50_us',
+                 'period_p99_us', 'period_max_us')
 
 
 def tracking_error(signals: RunSignals) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
@@ -49,6 +53,7 @@ def summarize(path: str | Path) -> dict[str, Any]:
     wall = float(diag.get('wall_seconds', 'nan'))
     sim = float(diag.get('sim_seconds', 'nan'))
     ticks = int(diag.get('ticks_published', len(states.stamp_ns)))
+    realtime = {key: float(diag[key]) for key in REALTIME_KEYS if key in diag}
     return {
         'bag': str(Path(path)),
         'joints': joints,
@@ -59,6 +64,7 @@ def summarize(path: str | Path) -> dict[str, Any]:
             'steps_per_second': ticks / wall if wall > 0 else None,
             'realtime_factor': sim / wall if wall > 0 else None,
             'wall_seconds': wall,
+            **({'realtime': realtime} if realtime else {}),
         },
         'counts': signals.counts,
     }
@@ -81,4 +87,11 @@ def format_summary(summary: dict[str, Any]) -> str:
     rtf = loop['realtime_factor']
     lines.append(f"ticks: {loop['ticks']}   steps/s: {sps:.0f}   real-time factor: "
                  f"{_cell(rtf, '.3f')}" if sps else f"ticks: {loop['ticks']}")
+    rt = loop.get('realtime')
+    if rt:
+        lines.append(f"realtime: deadline misses {rt.get('deadline_misses', 0):.0f}, "
+                     f"periods on time {100 * rt.get('periods_on_time', 0):.2f} %, "
+                     f"achieved {rt.get('achieved_rate_hz', 0):.1f} Hz, period p50/p99/max "
+                     f"{rt.get('period_p50_us', 0):.0f}/{rt.get('period_p99_us', 0):.0f}/"
+                     f"{rt.get('period_max_us', 0):.0f} us")
     return '\n'.join(lines)

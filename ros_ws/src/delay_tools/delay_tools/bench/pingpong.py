@@ -22,6 +22,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from delay_plant.ros_common import loop_qos, set_ros_environment_defaults, stamp_from_ns, steady_clock
+from delay_plant.spinning import STRATEGIES, spin_node_until
 
 NAMES = ['joint1', 'joint2']
 
@@ -116,22 +117,28 @@ class Responder(Node):
 
 
 def main(args: Sequence[str] | None = None) -> int:
-    """``python -m delay_tools.bench.pingpong --role source|forwarder|responder [--steps N]``."""
+    """``python -m delay_tools.bench.pingpong --role source|forwarder|responder [--steps N]``.
+
+    ``--executor`` picks the strategy of :mod:`delay_plant.spinning` (default: the process's,
+    ``$DELAY_LOOP_EXECUTOR`` or ``events``).
+    """
     parser = argparse.ArgumentParser(prog='python -m delay_tools.bench.pingpong')
     parser.add_argument('--role', choices=('source', 'forwarder', 'responder'), required=True)
     parser.add_argument('--steps', type=int, default=3000)
+    parser.add_argument('--executor', choices=STRATEGIES, default=None)
     opts, ros_args = parser.parse_known_args(args)
     set_ros_environment_defaults()
     rclpy.init(args=ros_args)
     node: Node | None = None
     try:
         if opts.role == 'source':
-            node = Source(opts.steps)
-            rclpy.spin_until_future_complete(node, node.finished)
-            print(f'pingpong steps/s {node.steps_per_second:.1f}', flush=True)
+            source = Source(opts.steps)
+            node = source
+            spin_node_until(source, source.finished.done, strategy=opts.executor)
+            print(f'pingpong steps/s {source.steps_per_second:.1f}', flush=True)
         else:
             node = Forwarder() if opts.role == 'forwarder' else Responder()
-            rclpy.spin(node)
+            spin_node_until(node, lambda: False, strategy=opts.executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
