@@ -1,11 +1,16 @@
 """``python -m delay_tools bench``: loop speed of the graph against the transport floor.
 
-Measured side by side in one run, interleaved, medians over repeats:
-  * lockstep steps/s of plant + relay + controller, in one process (EventsExecutor) and as three
-    processes (SingleThreadedExecutor each), without the recorder;
-  * the same three hops with the same messages and no computation (:mod:`delay_tools.bench.pingpong`);
-  * their ratio (target: graph >= 80 % of the floor);
-  * the in-process graph with the recorder, and the offline simulator's steps/s.
+Measured side by side in one run, interleaved, medians over repeats (steps/s):
+  * the lockstep graph (plant + relay + controller) in one process and as three processes, and
+    with the recorder (in one process; as four processes: the main job, ``scripts/run.sh``);
+  * the floor: the same three hops with the same messages and no computation
+    (:mod:`delay_tools.bench.pingpong`), with every executor strategy of
+    :mod:`delay_plant.spinning` (``single`` = rclpy's SingleThreadedExecutor, ``events``,
+    ``waitset``), in one process and across processes;
+  * the ratio of each graph figure to the best floor of its kind (target >= 0.85);
+  * the offline simulator.
+Each figure is reported with its target (the issue's floor) and the strategy the nodes ran with
+(``$DELAY_LOOP_EXECUTOR``, default ``events``).
 """
 
 from __future__ import annotations
@@ -40,13 +45,13 @@ def _spin(executor: Any, future: Any, timeout: float) -> None:
 
 
 def inprocess_graph(steps: int, *, record: bool = False) -> float:
-    """Lockstep steps/s of the graph in one process (EventsExecutor)."""
+    """Lockstep steps/s of the graph in one process (the process's executor strategy)."""
     import rclpy
-    from rclpy.experimental import EventsExecutor
     from rclpy.parameter import Parameter
 
     from delay_controller.controller_node import ControllerNode
     from delay_plant.plant_node import PlantNode
+    from delay_plant.spinning import delivers_message_info, make_executor
     from delay_tools.launch.parameters import node_parameters
     from delay_tools.recorder_node import RecorderNode
     from delay_tools.relay_node import RelayNode
@@ -57,10 +62,10 @@ def inprocess_graph(steps: int, *, record: bool = False) -> float:
         scenario = Scenario(duration=(steps - 1) / 1000.0)
         params = node_parameters(scenario, Path(tmp) / 'bag', record=record)
         if record:
-            params['recorder']['message_info'] = False
+            params['recorder']['message_info'] = delivers_message_info()
         nodes = {name: classes[name](context=context, parameter_overrides=[
             Parameter(k, value=v) for k, v in values.items()]) for name, values in params.items()}
-        executor = EventsExecutor(context=context)
+        executor = make_executor(context=context)
         for node in nodes.values():
             executor.add_node(node)
         try:
@@ -78,16 +83,16 @@ def inprocess_graph(steps: int, *, record: bool = False) -> float:
     return rate
 
 
-def inprocess_floor(steps: int) -> float:
-    """Lockstep steps/s of the bare three-hop ping-pong in one process (EventsExecutor)."""
+def inprocess_floor(steps: int, strategy: str | None = None) -> float:
+    """Lockstep steps/s of the bare three-hop ping-pong in one process (executor ``strategy``)."""
     import rclpy
-    from rclpy.experimental import EventsExecutor
 
+    from delay_plant.spinning import make_executor
     from delay_tools.bench.pingpong import Forwarder, Responder, Source
     context = _fresh_context()
     source = Source(steps, context=context)
     nodes = [source, Forwarder(context=context), Responder(context=context)]
-    executor = EventsExecutor(context=context)
+    executor = make_executor(context=context, strategy=strategy)
     for node in nodes:
         executor.add_node(node)
     try:
@@ -101,11 +106,12 @@ def inprocess_floor(steps: int) -> float:
     return rate
 
 
-def multiprocess_graph(steps: int) -> float:
-    """Lockstep steps/s of plant, relay, controller as three processes (no recorder)."""
+def multiprocess_graph(steps: int, *, record: bool = False) -> float:
+    """Lockstep steps/s of plant, relay, controller as three processes (four with the recorder:
+    the main job, exactly what ``scripts/run.sh`` starts)."""
     from delay_tools.launch.launcher import launch
     with tempfile.TemporaryDirectory() as tmp, open(Path(tmp) / 'log', 'w+') as log:
-        result = launch(Scenario(duration=(steps - 1) / 1000.0), Path(tmp) / 'bag', record=False,
+        result = launch(Scenario(duration=(steps - 1) / 1000.0), Path(tmp) / 'bag', record=record,
                         log_stream=log)
         log.seek(0)
         text = log.read()
@@ -115,11 +121,13 @@ def multiprocess_graph(steps: int) -> float:
     return int(match.group(1)) / float(match.group(2))
 
 
-def multiprocess_floor(steps: int) -> float:
-    """Lockstep steps/s of the bare ping-pong as three processes."""
+def multiprocess_floor(steps: int, strategy: str | None = None) -> float:
+    """Lockstep steps/s of the bare ping-pong as three processes (executor ``strategy``)."""
+    from delay_plant.spinning import executor_strategy
     from delay_tools.launch.launcher import child_environment
     env = child_environment()
-    base = [sys.executable, '-m', 'delay_tools.bench.pingpong']
+    base = [sys.executable, '-m', 'delay_tools.bench.pingpong', '--executor',
+            executor_strategy(strategy)]
     others = [subprocess.Popen(base + ['--role', role], env=env, stdout=subprocess.DEVNULL,
                                stderr=subprocess.DEVNULL) for role in ('forwarder', 'responder')]
     try:
@@ -146,27 +154,54 @@ def offline(steps: int) -> float:
     return steps / (time.perf_counter() - start)
 
 
-def bench_main(args: Any) -> int:
-    """Run every measurement ``repeats`` times, interleaved; print medians and ratios."""
-    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    from delay_tools.launch.domains import ensure_domain_id
-    ensure_domain_id()
+#: The issue's targets: graph figures in steps/s, floors' ratios as fractions.
+TARGETS: dict[str, float] = {
+    'multiprocess_graph_recorded': 1000.0,
+    'multiprocess_graph': 1300.0,
+    'inprocess_graph_recorded': 6000.0,
+    'offline_simulator': 50000.0,
+}
+RATIO_TARGET = 0.85
+
+
+def bench_cases() -> dict[str, Callable[[int], float]]:
+    """Every case by name (graph, floors of each strategy, offline)."""
+    from delay_plant.spinning import STRATEGIES
     cases: dict[str, Callable[[int], float]] = {
         'inprocess_graph': inprocess_graph,
-        'inprocess_floor': inprocess_floor,
-        'multiprocess_graph': multiprocess_graph,
-        'multiprocess_floor': multiprocess_floor,
         'inprocess_graph_recorded': lambda n: inprocess_graph(n, record=True),
-        'offline_simulator': offline,
+        'multiprocess_graph': multiprocess_graph,
+        'multiprocess_graph_recorded': lambda n: multiprocess_graph(n, record=True),
     }
+    for strategy in STRATEGIES:
+        cases[f'inprocess_floor_{strategy}'] = \
+            lambda n, s=strategy: inprocess_floor(n, s)  # type: ignore[misc]
+        cases[f'multiprocess_floor_{strategy}'] = \
+            lambda n, s=strategy: multiprocess_floor(n, s)  # type: ignore[misc]
+    cases['offline_simulator'] = offline
+    return cases
+
+
+def bench_main(args: Any) -> int:
+    """Run every measurement ``repeats`` times, interleaved; print medians, targets and ratios."""
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    from delay_plant.spinning import STRATEGIES, executor_strategy
+    from delay_tools.launch.domains import ensure_domain_id
+    ensure_domain_id()
+    strategy = executor_strategy()
+    cases = bench_cases()
+    # Old names: the floor of the strategy the loop runs with.
+    aliases = {'inprocess_floor': f'inprocess_floor_{strategy}',
+               'multiprocess_floor': f'multiprocess_floor_{strategy}'}
     if getattr(args, 'cases', None):
-        wanted = args.cases.split(',')
+        wanted = [aliases.get(w, w) for w in args.cases.split(',')]
         unknown = set(wanted) - set(cases)
         if unknown:
-            print(f'bench: unknown case(s) {sorted(unknown)}; known: {sorted(cases)}',
-                  file=sys.stderr)
+            print(f'bench: unknown case(s) {sorted(unknown)}; known: '
+                  f'{sorted(cases) + sorted(aliases)}', file=sys.stderr)
             return 2
         cases = {name: cases[name] for name in wanted}
+    load_start = os.getloadavg()
     samples: dict[str, list[float]] = {name: [] for name in cases}
     for repeat in range(args.repeats):
         for name, case in cases.items():
@@ -175,28 +210,59 @@ def bench_main(args: Any) -> int:
             print(f'bench: repeat {repeat + 1}/{args.repeats} {name}: {value:.1f} steps/s',
                   file=sys.stderr)
     med = {name: statistics.median(values) for name, values in samples.items()}
-    def paired(graph: str, floor: str) -> float | None:
-        if graph not in samples or floor not in samples:
+    for old, new in aliases.items():
+        if new in med:
+            med[old] = med[new]
+
+    def best_floor(kind: str) -> str | None:
+        floors = [f'{kind}_floor_{s}' for s in STRATEGIES if f'{kind}_floor_{s}' in med]
+        return max(floors, key=lambda f: med[f]) if floors else None
+
+    def paired(graph: str, floor: str | None) -> float | None:
+        if graph not in samples or floor is None:
             return None
         return statistics.median(g / f for g, f in zip(samples[graph], samples[floor]))
+
+    figures: dict[str, dict[str, Any]] = {}
+    for name in cases:
+        kind = name.split('_')[0]
+        floor = best_floor(kind) if name.endswith(('graph', 'graph_recorded')) else None
+        entry: dict[str, Any] = {'median_steps_per_second': med[name], 'samples': samples[name]}
+        if name in TARGETS:
+            entry['target'] = TARGETS[name]
+            entry['meets_target'] = med[name] >= TARGETS[name]
+        if floor is not None:
+            ratio = paired(name, floor)
+            entry.update({'floor': floor, 'floor_steps_per_second': med[floor],
+                          'ratio_to_floor': ratio, 'ratio_target': RATIO_TARGET,
+                          'meets_ratio_target': ratio is not None and ratio >= RATIO_TARGET})
+        figures[name] = entry
     report = {
-        'steps': args.steps, 'repeats': args.repeats,
+        'steps': args.steps, 'repeats': args.repeats, 'executor_strategy': strategy,
+        'figures': figures,
         'median_steps_per_second': med, 'samples': samples,
-        'ratio_inprocess_graph_to_floor': paired('inprocess_graph', 'inprocess_floor'),
-        'ratio_multiprocess_graph_to_floor': paired('multiprocess_graph', 'multiprocess_floor'),
+        'ratio_inprocess_graph_to_floor': paired('inprocess_graph', best_floor('inprocess')),
+        'ratio_multiprocess_graph_to_floor': paired('multiprocess_graph',
+                                                    best_floor('multiprocess')),
+        'ratio_multiprocess_graph_recorded_to_floor': paired('multiprocess_graph_recorded',
+                                                             best_floor('multiprocess')),
         'cpu_count': os.cpu_count(), 'load_average': os.getloadavg(),
+        'load_average_start': load_start,
     }
     if args.json:
         print(json.dumps(report, sort_keys=True))
         return 0
-    print(f"{'case':<28}{'median steps/s':>16}   samples")
-    for name, value in med.items():
-        shown = ', '.join(f'{v:.0f}' for v in samples[name])
-        print(f'{name:<28}{value:>16.1f}   {shown}')
-    for label, key in (('in-process', 'ratio_inprocess_graph_to_floor'),
-                       ('multi-process', 'ratio_multiprocess_graph_to_floor')):
-        if report[key] is not None:
-            print(f'graph / floor, {label + ":":<15}{report[key]:.3f} '
-                  '(median of paired ratios; target >= 0.80)')
-    print(f'load average at the end: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores')
+    print(f'executor strategy: {strategy}')
+    print(f"{'case':<30}{'median steps/s':>16}{'target':>9}{'/ best floor':>14}   samples")
+    for name, entry in figures.items():
+        shown = ', '.join(f'{v:.0f}' for v in entry['samples'])
+        target = f"{entry['target']:.0f}" if 'target' in entry else '-'
+        ratio = entry.get('ratio_to_floor')
+        ratio_text = f'{ratio:.3f}' if ratio is not None else '-'
+        print(f"{name:<30}{entry['median_steps_per_second']:>16.1f}{target:>9}"
+              f"{ratio_text:>14}   {shown}")
+    print(f'ratios: median of paired ratios to the best floor of the same kind (target >= '
+          f'{RATIO_TARGET:.2f})')
+    print(f'load average: {load_start[0]:.2f} at the start, {os.getloadavg()[0]:.2f} at the end '
+          f'on {os.cpu_count()} cores')
     return 0
