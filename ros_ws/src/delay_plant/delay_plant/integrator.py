@@ -63,7 +63,7 @@ def rk4_step(
 
 def _rk4_scalar(f: Callable, t: float, x: NDArray[np.float64], u: NDArray[np.float64], h: float,
                 substeps: int) -> NDArray[np.float64]:
-    state = [float(v) for v in x]
+    state = x.tolist() if isinstance(x, np.ndarray) else [float(v) for v in x]
     half = 0.5 * h
     sixth = h / 6.0
     for i in range(substeps):

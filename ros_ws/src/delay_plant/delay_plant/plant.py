@@ -68,7 +68,9 @@ class PlantStepper:
     def saturate(self, effort: ArrayLike) -> FloatArray:
         """Clip a commanded effort to the limits; rejects wrong shapes and non-finite values."""
         try:
-            values = [float(v) for v in effort]  # type: ignore[union-attr, arg-type]
+            values = effort.tolist() if isinstance(effort, np.ndarray) and effort.ndim == 1 \
+                and effort.dtype == np.float64 else \
+                [float(v) for v in effort]  # type: ignore[union-attr, arg-type]
         except TypeError:
             raise CommandError(f'effort must be a sequence of {self.n_joints} numbers, '
                                f'got {effort!r}') from None

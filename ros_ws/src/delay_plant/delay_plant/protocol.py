@@ -228,14 +228,14 @@ class PlantProtocol:
         target = self.period_ns * 1e-3
         lateness = walls - walls[0] - np.arange(len(walls)) * (self.period_ns * 1e-9)
         return {
-            'deadline_misses': float(np.count_nonzero(lateness > self.period_ns * 1e-9)),
-            'periods_on_time': float(np.mean(np.abs(periods - target) <= 0.5 * target)),
             'achieved_rate_hz': 1e6 / float(np.mean(periods)),
             'period_p50_us': float(np.percentile(periods, 50)),
             'period_p95_us': float(np.percentile(periods, 95)),
             'period_p99_us': float(np.percentile(periods, 99)),
             'period_max_us': float(np.max(periods)),
             'jitter_p99_us': float(np.percentile(np.abs(periods - target), 99)),
+            'deadline_misses': float(np.count_nonzero(lateness > self.period_ns * 1e-9)),
+            'periods_on_time': float(np.mean(np.abs(periods - target) <= 0.5 * target)),
         }
 
     # -- reports -------------------------------------------------------------------------------

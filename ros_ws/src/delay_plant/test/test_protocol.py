@@ -221,11 +221,24 @@ def test_period_statistics() -> None:
         p.step_wall.append(t)
     stats = p.period_statistics()
     assert list(stats) == ['achieved_rate_hz', 'period_p50_us', 'period_p95_us', 'period_p99_us',
-                           'period_max_us', 'jitter_p99_us']
+                           'period_max_us', 'jitter_p99_us', 'deadline_misses', 'periods_on_time']
     assert stats['achieved_rate_hz'] == pytest.approx(1e6 / 1250.0)
     assert stats['period_p50_us'] == pytest.approx(1250.0)
     assert stats['period_max_us'] == pytest.approx(1500.0)
     assert stats['jitter_p99_us'] == pytest.approx(495.0)
+    assert stats['deadline_misses'] == 0.0  # the last step is 0.5 ms late: within its period
+    assert stats['periods_on_time'] == 1.0  # 1000 and 1500 us: both within half a period
+
+
+def test_deadline_misses_and_periods_on_time() -> None:
+    p = realtime(period_ns=MS)
+    # scheduled 0, 1, 2, 3, 4 ms; the step of tick 2 starts 1.6 ms late, tick 3 catches up
+    # 0.1 ms after it (late by 0.7 ms), tick 4 is on schedule.
+    p.step_wall.extend([0.0, 0.001, 0.0036, 0.0037, 0.004])
+    stats = p.period_statistics()
+    assert stats['deadline_misses'] == 1.0
+    assert stats['periods_on_time'] == pytest.approx(1 / 4)  # only 0 -> 1 ms is within 0.5 ms
+    assert stats['achieved_rate_hz'] == pytest.approx(1000.0)
 
 
 def test_status_values_and_summary() -> None:

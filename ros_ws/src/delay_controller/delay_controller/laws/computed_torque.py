@@ -60,8 +60,11 @@ class ComputedTorqueLaw:
         ref_err = ref_now if self.reference_time == 'now' else \
             self.reference(ns_to_s(measurement.stamp_ns))
         q, qd = measurement.position, measurement.velocity
-        qdd_cmd = ref_now.acceleration + self.kd * (ref_err.velocity - qd) + \
-            self.kp * (ref_err.position - q)
+        # qdd_r(t) + kd (qd_r - qd) + kp (q_r - q) per joint on Python floats: the same IEEE
+        # operations in the same order as the numpy expression, without its per-call overhead.
+        qdd_cmd = [a + kd * (v_r - v) + kp * (p_r - p) for a, kd, v_r, v, kp, p_r, p in zip(
+            ref_now.acceleration.tolist(), self.kd.tolist(), ref_err.velocity.tolist(),
+            qd.tolist(), self.kp.tolist(), ref_err.position.tolist(), q.tolist())]
         effort = arm2dof.inverse_dynamics(self.params, q, qd, qdd_cmd)
         return Command(effort=effort, reference=ref_now)
 

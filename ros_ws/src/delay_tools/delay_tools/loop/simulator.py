@@ -87,42 +87,52 @@ def simulate(scenario: Scenario) -> SimulationResult:
     if state.shape != (2 * n,):
         raise ValueError(f'initial_position/initial_velocity must have {n} entries each')
     rows = steps + 1
-    out = {name: np.zeros((rows, n)) for name in (
-        'position', 'true_position', 'velocity', 'applied_effort', 'delayed_position', 'delayed_velocity',
-        'command', 'reference_position', 'reference_velocity', 'reference_acceleration')}
+    names = ('position', 'true_position', 'velocity', 'applied_effort', 'delayed_position',
+             'delayed_velocity', 'command', 'reference_position', 'reference_velocity',
+             'reference_acceleration')
+    # Rows collected as lists and stacked once at the end: one numpy row write per signal and
+    # tick cost more than the arm's RK4 step (bench: offline_simulator).
+    cols: tuple[list, ...] = tuple([] for _ in names)
+    (c_pos, c_true, c_vel, c_applied, c_dpos, c_dvel, c_cmd, c_rpos, c_rvel, c_racc) = cols
     stamps = np.zeros(rows, dtype=np.int64)
     delayed_stamps = np.zeros(rows, dtype=np.int64)
     applied = np.zeros(n)
+    period_ns = stepper.period_ns
+    noisy = noise.model.kind != 'none'
+    draw, push, release = channel.draw, line.push, line.release
+    law_step, saturate, step = law.step, stepper.saturate, stepper.step
     for k in range(rows):
-        t_ns = k * stepper.period_ns
+        t_ns = k * period_ns
         true_position = state[:n].copy()
-        measured = true_position + noise.sample(t_ns * 1e-9) \
-            if noise.model.kind != 'none' else true_position
+        measured = true_position + noise.sample(t_ns * 1e-9) if noisy else true_position
         sample = Measurement(t_ns, measured, state[n:].copy())
-        delay_ns = channel.draw()
+        delay_ns = draw()
         if delay_ns is None:
             line.note_dropped(t_ns, sample)
         else:
-            line.push(t_ns, sample, delay_ns)
-        stamp, delayed = line.release(t_ns)
-        command = law.step(t_ns, delayed)
+            push(t_ns, sample, delay_ns)
+        stamp, delayed = release(t_ns)
+        command = law_step(t_ns, delayed)
         stamps[k] = t_ns
         delayed_stamps[k] = stamp
-        out['position'][k] = sample.position
-        out['true_position'][k] = true_position
-        out['velocity'][k] = sample.velocity
-        out['applied_effort'][k] = applied
-        out['delayed_position'][k] = delayed.position
-        out['delayed_velocity'][k] = delayed.velocity
-        out['command'][k] = command.effort
-        out['reference_position'][k] = command.reference.position
-        out['reference_velocity'][k] = command.reference.velocity
-        out['reference_acceleration'][k] = command.reference.acceleration
+        reference = command.reference
+        c_pos.append(sample.position)
+        c_true.append(true_position)
+        c_vel.append(sample.velocity)
+        c_applied.append(applied)
+        c_dpos.append(delayed.position)
+        c_dvel.append(delayed.velocity)
+        c_cmd.append(command.effort)
+        c_rpos.append(reference.position)
+        c_rvel.append(reference.velocity)
+        c_racc.append(reference.acceleration)
         effort = command.effort
         if command_line is not None:
             effort = command_line.push_and_release(t_ns, command.effort)[1]
         if k < steps:
-            applied = stepper.saturate(effort)
-            state = stepper.step(t_ns, state, applied)
+            applied = saturate(effort)
+            state = step(t_ns, state, applied)
+    out = {name: np.array(col, dtype=np.float64).reshape(rows, n)
+           for name, col in zip(names, cols)}
     return SimulationResult(joint_names=tuple(model.joint_names), stamp_ns=stamps,
                             delayed_stamp_ns=delayed_stamps, **out)
