@@ -393,13 +393,14 @@ class PlantNode(Node):
         if self._rt_base is None:
             self._rt_base = now
         due = int((now - self._rt_base) * 1e9) // self.stepper.period_ns
-        for _ in range(max(1, min(due - self.tick + 1, MAX_CATCH_UP))):
-            if self.finished.done() or not self._realtime_period():
+        for i in range(max(1, min(due - self.tick + 1, MAX_CATCH_UP))):
+            if self.finished.done() or not self._realtime_period(catch_up=i > 0):
                 return
 
-    def _realtime_period(self) -> bool:
+    def _realtime_period(self, *, catch_up: bool = False) -> bool:
         """One realtime period; False once the run is finished."""
-        safe, took_over = self.protocol.period_started(time.monotonic(), self.safe_effort)
+        safe, took_over = self.protocol.period_started(time.monotonic(), self.safe_effort,
+                                                       catch_up=catch_up)
         if took_over is not None:
             self.get_logger().warn(took_over)
         if safe:

@@ -183,17 +183,23 @@ class PlantProtocol:
         self.watchdog_active = False
         return f'watchdog: valid commands again at t = {seconds_from_ns(self.t_ns):.3f} s'
 
-    def period_started(self, now: float, safe_effort: str) -> tuple[bool, str | None]:
+    def period_started(self, now: float, safe_effort: str, *,
+                       catch_up: bool = False) -> tuple[bool, str | None]:
         """Realtime: a timer period began at wall time ``now`` (s).
 
         Args:
             now: monotonic wall time, s.
             safe_effort: the safe effort's name ('zero' or 'gravity'), for the log text.
+            catch_up: the period is stepped right after another one in the same late timer
+                call (the plant catching up with wall time); no command could arrive in between,
+                so it does not count towards ``watchdog_periods`` (while the watchdog is off).
 
         Returns:
             (apply the safe effort this period, the warning to log when the watchdog takes over).
         """
         self.step_wall.append(now)
+        if catch_up and not self.watchdog_active:
+            self.last_command_tick += 1
         if self.tick - self.last_command_tick <= self.watchdog_periods:
             return False, None
         message = None

@@ -20,7 +20,7 @@ import os
 from typing import Any, Callable
 
 from rclpy.context import Context
-from rclpy.executors import Executor, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
 from .errors import PlantError
@@ -51,8 +51,13 @@ def delivers_message_info(strategy: str | None = None) -> bool:
     return executor_strategy(strategy) != 'events'
 
 
-def make_executor(*, context: Context | None = None, strategy: str | None = None) -> Executor:
-    """A new executor of ``strategy`` (see :func:`executor_strategy`) on ``context``."""
+def make_executor(*, context: Context | None = None, strategy: str | None = None) -> Any:
+    """A new executor of ``strategy`` (see :func:`executor_strategy`) on ``context``.
+
+    Returns:
+        An rclpy ``Executor``, or a :class:`WaitSetSpinner` (the same ``add_node`` /
+        ``spin_once`` / ``shutdown`` calls).
+    """
     chosen = executor_strategy(strategy)
     if chosen == 'events':
         from rclpy.experimental import EventsExecutor

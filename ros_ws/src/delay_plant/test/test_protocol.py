@@ -230,6 +230,22 @@ def test_period_statistics() -> None:
     assert stats['periods_on_time'] == 1.0  # 1000 and 1500 us: both within half a period
 
 
+def test_catch_up_periods_do_not_count_towards_the_watchdog() -> None:
+    p = realtime(period_ns=MS, watchdog_periods=3)
+    p.command_received()
+    for i in range(10):  # one late timer call stepping 10 periods back to back
+        safe, took_over = p.period_started(0.01, 'zero', catch_up=i > 0)
+        assert not safe and took_over is None
+        p.tick_published(now=0.01)
+        p.period_ended()
+    for i in range(3):  # then on-time periods without a command: the watchdog counts these
+        assert p.period_started(0.011 + i * 1e-3, 'zero') == (False, None)
+        p.tick_published(now=0.011)
+        p.period_ended()
+    safe, took_over = p.period_started(0.014, 'zero')
+    assert safe and took_over is not None and p.watchdog_episodes == 1
+
+
 def test_deadline_misses_and_periods_on_time() -> None:
     p = realtime(period_ns=MS)
     # scheduled 0, 1, 2, 3, 4 ms; the step of tick 2 starts 1.6 ms late, tick 3 catches up
