@@ -94,7 +94,9 @@ class RecorderNode(Node):
             **ro))
         gp = self.get_parameter
         # The events executor cannot deliver the rmw message info (delay_plant.spinning).
-        self.with_message_info = bool(gp('message_info').value) and delivers_message_info()
+        self.want_message_info = bool(gp('message_info').value)
+        self.with_message_info = self.want_message_info and delivers_message_info()
+        self._stamped: dict[str, bool] = {}
         output = str(gp('output').value)
         if not output:
             raise BagError('parameter output (the bag directory) is required')
@@ -162,6 +164,7 @@ class RecorderNode(Node):
             self._store(topic, data, received, source)
 
         stamped = has_header_first(msg_class)
+        self._stamped[topic] = stamped
 
         def on_message(data: bytes, topic: str = topic) -> None:
             received = time.time_ns()
@@ -177,7 +180,8 @@ class RecorderNode(Node):
         """Take every message queued on the subscriptions (no callbacks) and store it.
 
         The publish time is the source timestamp of the rmw message info (the receive time if
-        the middleware gives none), like the ``message_info`` callbacks.
+        the middleware gives none), like the ``message_info`` callbacks; with
+        ``message_info:=false`` the header stamp (or the receive time), like the plain ones.
 
         Returns:
             The number of messages taken.
@@ -190,8 +194,12 @@ class RecorderNode(Node):
                 if item is None:
                     break
                 data, info = item
-                received = int(info.get('received_timestamp', 0)) or time.time_ns()
-                source = int(info.get('source_timestamp', 0)) or received
+                if self.want_message_info:
+                    received = int(info.get('received_timestamp', 0)) or time.time_ns()
+                    source = int(info.get('source_timestamp', 0)) or received
+                else:
+                    received = time.time_ns()
+                    source = header_stamp_ns(data) if self._stamped[topic] else received
                 self._store(topic, data, received, source)
                 taken += 1
         return taken
