@@ -63,7 +63,8 @@ def rk4_step(
 
 def _rk4_scalar(f: Callable, t: float, x: NDArray[np.float64], u: NDArray[np.float64], h: float,
                 substeps: int) -> NDArray[np.float64]:
-    return np.array(rk4_components(f, t, [float(v) for v in x], u, h, substeps))
+    state = x.tolist() if isinstance(x, np.ndarray) else [float(v) for v in x]
+    return np.array(rk4_components(f, t, state, u, h, substeps))
 
 
 def rk4_components(f: Callable, t: float, state: list[Any], u: Any, h: float,

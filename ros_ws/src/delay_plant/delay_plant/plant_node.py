@@ -32,7 +32,6 @@ if __name__ == '__main__':
     signal.signal(signal.SIGINT, _exit_quietly)
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.duration import Duration
@@ -62,6 +61,7 @@ from .ros_common import (
     steady_clock,
 )
 from .sensor import NoiseModel, NoiseSource
+from .spinning import spin_node_until
 from .timebase import (
     MAX_STAMP_LEAD_RANGE,
     MAX_STAMP_LEAD_S,
@@ -81,6 +81,10 @@ def _descriptor(description: str, *, read_only: bool = True, float_range: tuple 
         desc.integer_range = [IntegerRange(from_value=int(int_range[0]),
                                            to_value=int(int_range[1]), step=1)]
     return desc
+
+
+#: Realtime: most periods one late timer callback steps to catch up with wall time.
+MAX_CATCH_UP = 50
 
 
 class PlantNode(Node):
@@ -230,6 +234,7 @@ class PlantNode(Node):
         self._startup_began = time.monotonic()
         self._wait_timer = self.create_timer(0.01, self._wait_for_graph, clock=steady_clock())
         self._watchdog: Any = None
+        self._rt_base: float | None = None
 
     # -- the protocol's counters, as the node's attributes ---------------------------------------
     @property
@@ -408,9 +413,23 @@ class PlantNode(Node):
         self._publish_tick()
 
     def _realtime_step(self) -> None:
-        if self.finished.done():  # the timer may fire once more before the node stops
-            return
-        safe, took_over = self.protocol.period_started(time.monotonic(), self.safe_effort)
+        """Timer callback: step every period due by now (the first call is tick 0).
+
+        A late timer (rcl skips the periods it missed) is caught up here, at most
+        :data:`MAX_CATCH_UP` periods per call, so simulated time keeps pace with wall time.
+        """
+        now = time.monotonic()
+        if self._rt_base is None:
+            self._rt_base = now
+        due = int((now - self._rt_base) * 1e9) // self.stepper.period_ns
+        for i in range(max(1, min(due - self.tick + 1, MAX_CATCH_UP))):
+            if self.finished.done() or not self._realtime_period(catch_up=i > 0):
+                return
+
+    def _realtime_period(self, *, catch_up: bool = False) -> bool:
+        """One realtime period; False once the run is finished."""
+        safe, took_over = self.protocol.period_started(time.monotonic(), self.safe_effort,
+                                                       catch_up=catch_up)
         if took_over is not None:
             self.get_logger().warn(took_over)
         if safe:
@@ -424,6 +443,8 @@ class PlantNode(Node):
         self._publish_tick()
         if not self.protocol.period_ended():
             self._finish()
+            return False
+        return True
 
     # -- supervision ---------------------------------------------------------------------------
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
@@ -474,10 +495,12 @@ class PlantNode(Node):
 def _run(node: PlantNode) -> int:
     """Spin until the run ends; a runtime fault fails it. Exit code 0 = completed, 1 = failed."""
     try:
-        rclpy.spin_until_future_complete(node, node.finished)
+        spin_node_until(node, node.finished.done)
     except (PlantError, ValueError) as exc:  # a runtime fault: report it like any failure
         node._fail(f'runtime error: {exc}')
     ok = bool(node.finished.done() and node.finished.result())
+    if not node.context.ok():  # stopped by a signal or a shutdown: nothing to acknowledge
+        return 0 if ok else 1
     try:
         # Let reliable readers acknowledge the last samples before the publishers go away.
         for pub in (node.clock_pub, node.state_pub, node.diag_pub, node.truth_pub):

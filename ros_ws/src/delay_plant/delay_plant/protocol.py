@@ -245,17 +245,23 @@ class PlantProtocol:
         self.watchdog_active = False
         return f'watchdog: valid commands again at t = {seconds_from_ns(self.t_ns):.3f} s'
 
-    def period_started(self, now: float, safe_effort: str) -> tuple[bool, str | None]:
+    def period_started(self, now: float, safe_effort: str, *,
+                       catch_up: bool = False) -> tuple[bool, str | None]:
         """Realtime: a timer period began at wall time ``now`` (s).
 
         Args:
             now: monotonic wall time, s.
             safe_effort: the safe effort's name ('zero' or 'gravity'), for the log text.
+            catch_up: the period is stepped right after another one in the same late timer
+                call (the plant catching up with wall time); no command could arrive in between,
+                so it does not count towards ``watchdog_periods`` (while the watchdog is off).
 
         Returns:
             (apply the safe effort this period, the warning to log when the watchdog takes over).
         """
         self.step_wall.append(now)
+        if catch_up and not self.watchdog_active:
+            self.last_command_tick += 1
         if self.tick - self.last_command_tick <= self.watchdog_periods:
             return False, None
         message = None
@@ -276,11 +282,19 @@ class PlantProtocol:
         return True
 
     def period_statistics(self) -> dict[str, float]:
-        """Realtime: achieved rate (Hz) and the wall-clock period's percentiles (microseconds)."""
+        """Realtime: achieved rate (Hz), the wall-clock period's percentiles (microseconds), and
+        the deadlines.
+
+        ``deadline_misses``: steps that began more than one period after their scheduled wall
+        time (first step + k periods), i.e. after the next step was due. ``periods_on_time``:
+        the fraction of periods (step to step) within half a period of the target.
+        """
         if len(self.step_wall) < 3:
             return {}
-        periods = np.diff(np.asarray(self.step_wall)) * 1e6
+        walls = np.asarray(self.step_wall)
+        periods = np.diff(walls) * 1e6
         target = self.period_ns * 1e-3
+        lateness = walls - walls[0] - np.arange(len(walls)) * (self.period_ns * 1e-9)
         return {
             'achieved_rate_hz': 1e6 / float(np.mean(periods)),
             'period_p50_us': float(np.percentile(periods, 50)),
@@ -288,6 +302,8 @@ class PlantProtocol:
             'period_p99_us': float(np.percentile(periods, 99)),
             'period_max_us': float(np.max(periods)),
             'jitter_p99_us': float(np.percentile(np.abs(periods - target), 99)),
+            'deadline_misses': float(np.count_nonzero(lateness > self.period_ns * 1e-9)),
+            'periods_on_time': float(np.mean(np.abs(periods - target) <= 0.5 * target)),
         }
 
     # -- reports -------------------------------------------------------------------------------

@@ -60,8 +60,13 @@ class ComputedTorqueLaw:
         ref_err = ref_now if self.reference_time == 'now' else \
             self.reference(ns_to_s(measurement.stamp_ns))
         q, qd = measurement.position, measurement.velocity
-        qdd_cmd = commanded_acceleration(ref_now.acceleration, ref_err.position, ref_err.velocity,
-                                         q, qd, self.kp, self.kd)
+        # The one PD formula per joint on Python floats: the same IEEE operations in the same
+        # order as on arrays, without numpy's per-call overhead (the node's hot path).
+        qdd_cmd = [commanded_acceleration(a, p_r, v_r, p, v, kp, kd)
+                   for a, p_r, v_r, p, v, kp, kd in zip(
+                       ref_now.acceleration.tolist(), ref_err.position.tolist(),
+                       ref_err.velocity.tolist(), q.tolist(), qd.tolist(), self.kp.tolist(),
+                       self.kd.tolist())]
         effort = arm2dof.inverse_dynamics(self.params, q, qd, qdd_cmd)
         return Command(effort=effort, reference=ref_now)
 
