@@ -130,6 +130,17 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
         gains_file=args.gains, command_delay=args.command_delay)
 
 
+def port_number(text: str) -> int:
+    """argparse type: a TCP port, 0 (any free port) to 65535 (``--foxglove``, ``view --port``)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r} is not an integer') from None
+    if not 0 <= value <= 65535:
+        raise argparse.ArgumentTypeError(f'a TCP port is 0 to 65535, got {value}')
+    return value
+
+
 def positive_int(text: str) -> int:
     """argparse type: an integer >= 1 (``--steps``, ``--repeats``)."""
     try:

@@ -12,7 +12,7 @@ from typing import Sequence
 from delay_controller.errors import ControllerError
 from delay_plant.errors import PlantError
 from delay_tools.analysis.loop_health import MAX_REJECTED_FRACTION, MAX_WATCHDOG_FRACTION
-from delay_tools.cli.options import add_scenario_arguments, scenario_from_args
+from delay_tools.cli.options import add_scenario_arguments, port_number, scenario_from_args
 from delay_tools.errors import DelayToolsError
 from delay_tools.launch.launcher import check_scenario, child_environment, default_bag_path, launch
 
@@ -32,7 +32,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument('--out', help='bag directory to create (default runs/<time>_<controller>_d<d>)')
     p.add_argument('--overwrite', action='store_true', help='replace an existing bag directory')
     p.add_argument('--json', action='store_true', help='print the summary as one JSON object')
-    p.add_argument('--foxglove', nargs='?', type=int, const=8765, default=None, metavar='PORT',
+    p.add_argument('--foxglove', nargs='?', type=port_number, const=8765, default=None, metavar='PORT',
                    help='serve the run live on a Foxglove WebSocket server (default port 8765; '
                    'open ws://HOST:PORT in Foxglove)')
     p.add_argument('--foxglove-host', default='127.0.0.1',

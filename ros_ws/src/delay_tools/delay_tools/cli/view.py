@@ -6,6 +6,7 @@ import argparse
 import sys
 import time
 
+from delay_tools.cli.options import port_number
 from delay_tools.errors import DelayToolsError
 
 
@@ -20,7 +21,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument('bag', help='bag directory or .mcap file')
     p.add_argument('--rate', type=float, default=1.0, help='playback speed factor (default 1.0)')
     p.add_argument('--loop', action='store_true', help='start again at the end (Ctrl-C stops)')
-    p.add_argument('--port', type=int, default=8765, help='TCP port (default 8765; 0: any free)')
+    p.add_argument('--port', type=port_number, default=8765, help='TCP port (default 8765; 0: any free)')
     p.add_argument('--host', default='127.0.0.1', help='interface to bind (default 127.0.0.1)')
     p.add_argument('--no-wait', action='store_true',
                    help='start playing at once instead of waiting for a client to subscribe')
