@@ -98,6 +98,18 @@ def run_cmd(bag: Path, port: int, *extra: str) -> subprocess.Popen:
          *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
 
 
+
+def _offset_in(recorded: list[bytes], received: list[bytes]) -> int | None:
+    """Where ``received`` stands in ``recorded`` as one run of consecutive messages (None: nowhere).
+
+    Several positions can hold the same bytes (the relay repeats the initial sample until the
+    first one is due), so every position of the first received message is tried.
+    """
+    for start in (i for i, data in enumerate(recorded) if data == received[0]):
+        if recorded[start:start + len(received)] == received:
+            return start
+    return None
+
 def test_live_run_streams_the_bags_messages(tmp_path) -> None:
     port = free_port()
     bag = tmp_path / 'live'
@@ -128,14 +140,14 @@ def test_live_run_streams_the_bags_messages(tmp_path) -> None:
     for topic in WATCHED:
         assert len(live[topic]) >= ticks // 2, (topic, len(live[topic]))
         # What the client got is a run of consecutive bag messages: same bytes, same order.
-        first = bag_msgs[topic].index(live[topic][0])
-        assert live[topic] == bag_msgs[topic][first:first + len(live[topic])]
+        assert _offset_in(bag_msgs[topic], live[topic]) is not None, topic
     for data in live['/joint_states']:
         assert truth[decode_joint_state(data)['stamp_ns']] == data
     # The delayed stream: the same values as /joint_states at the same stamp, released d later
     # (its k-th message goes out at tick k).
     lag_ns = round(DELAY * 1e9)
-    first = bag_msgs['/joint_states/delayed'].index(live['/joint_states/delayed'][0])
+    first = _offset_in(bag_msgs['/joint_states/delayed'], live['/joint_states/delayed'])
+    assert first is not None
     checked = 0
     for k, data in enumerate(live['/joint_states/delayed'], start=first):
         msg = decode_joint_state(data)
