@@ -94,10 +94,14 @@ def test_the_plant_stopped_at_any_moment_prints_no_traceback(tmp_path: Path, sig
 
 @pytest.fixture
 def small_disk(tmp_path: Path):
-    """A 192 kB tmpfs (needs mount rights: skipped with the reason otherwise)."""
+    """A 1 MiB tmpfs (needs mount rights: skipped with the reason otherwise).
+
+    Large enough for a few complete 1 MiB (uncompressed) chunks before it fills, whatever the
+    machine's speed: a 192 kB one could fill inside the first chunk, leaving nothing to recover.
+    """
     mnt = tmp_path / 'small_disk'
     mnt.mkdir()
-    result = subprocess.run(['mount', '-t', 'tmpfs', '-o', 'size=192k', 'tmpfs', str(mnt)],
+    result = subprocess.run(['mount', '-t', 'tmpfs', '-o', 'size=1m', 'tmpfs', str(mnt)],
                             capture_output=True, text=True, check=False)
     if result.returncode != 0:
         pytest.skip(f'cannot mount a small tmpfs here: {result.stderr.strip() or "no rights"}')
