@@ -78,6 +78,8 @@ def load_yaml_text(raw: bytes | str, *, error: type[Exception], where: str = 'fi
         return yaml.load(text, Loader=loader)  # noqa: S506 (safe loaders only)
     except yaml.YAMLError as exc:
         raise error(f'{where}: not valid YAML ({exc})') from None
+    except RecursionError:  # the pure-Python loader on very deep nesting
+        raise error(f'{where}: not valid YAML (nested too deeply)') from None
 
 
 def load_yaml_file(path: str | os.PathLike[str], *, error: type[Exception],

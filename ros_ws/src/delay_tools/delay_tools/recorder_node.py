@@ -268,7 +268,15 @@ class RecorderNode(Node):
         for status in msg.status:
             if status.name == 'plant' and status.message == 'finished':
                 values = {kv.key: kv.value for kv in status.values}
-                self.expected_ticks = int(values.get('ticks_published', '0'))
+                try:
+                    ticks = int(values.get('ticks_published', '0'))
+                except ValueError:  # not the plant's own report: recorded, not believed
+                    self.get_logger().warn(
+                        f"ignoring a plant 'finished' status with ticks_published="
+                        f"{values.get('ticks_published')!r} (not an integer)",
+                        throttle_duration_sec=5.0)
+                    continue
+                self.expected_ticks = ticks
                 self.plant_done_wall = time.monotonic()
             elif status.name == 'plant' and status.level == status.ERROR:
                 self.expected_ticks = -1

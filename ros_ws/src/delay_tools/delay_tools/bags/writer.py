@@ -31,6 +31,7 @@ import yaml
 from mcap.writer import CompressionType, IndexType
 from mcap.writer import Writer as McapWriter
 
+from delay_plant.config_yaml import load_yaml_file
 from delay_tools.errors import BagError
 
 if TYPE_CHECKING:
@@ -648,11 +649,12 @@ def _listed_files(path: Path) -> list[str] | None:
     """The storage file names ``path/metadata.yaml`` lists, or ``None`` if it is no rosbag2 file."""
     meta = path / 'metadata.yaml'
     try:
-        if meta.is_symlink() or not meta.is_file() or meta.stat().st_size > _MAX_METADATA_BYTES:
+        if meta.is_symlink() or not meta.is_file():
             return None
-        info = yaml.safe_load(meta.read_text(encoding='utf-8'))['rosbag2_bagfile_information']
+        info = load_yaml_file(meta, error=BagError,
+                              max_bytes=_MAX_METADATA_BYTES)['rosbag2_bagfile_information']
         names = info['relative_file_paths']
-    except (OSError, UnicodeDecodeError, yaml.YAMLError, KeyError, TypeError):
+    except (OSError, BagError, KeyError, TypeError):
         return None
     # Plain strings only (never str() of whatever the YAML built: aliases can nest deeply).
     if not isinstance(names, list) or not 0 < len(names) <= 10_000 or \

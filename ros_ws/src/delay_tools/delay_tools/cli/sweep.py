@@ -7,9 +7,8 @@ import json
 import sys
 from pathlib import Path
 
-from delay_tools.cli.options import CONTROLLER_CHOICES, MODEL_CHOICES, add_channel_arguments, channel_options
+from delay_tools.cli.options import add_scenario_arguments, positive_int, scenario_from_args
 from delay_tools.errors import DelayToolsError
-from delay_tools.loop.scenario import Scenario, default_scenario, override_scenario
 from delay_tools.sweep.score import METRICS
 
 
@@ -28,13 +27,7 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
         description='Sweep scenario keys over a grid with the batched simulator; each point is '
         'scored by the analysis (metrics, stability verdict). Writes DIR/points.parquet, '
         'DIR/summary.json and, for 2-D grids, DIR/map.png.')
-    p.add_argument('--scenario', help='scenario YAML (default: the default experiment)')
-    p.add_argument('--duration', type=float, help='simulated time, s')
-    p.add_argument('--delay', type=float, help='measurement delay d, s')
-    p.add_argument('--controller', choices=CONTROLLER_CHOICES, help='control law')
-    p.add_argument('--model', choices=MODEL_CHOICES, help='plant model')
-    p.add_argument('--gains', help='gains file the law takes its gains from')
-    add_channel_arguments(p)
+    add_scenario_arguments(p)  # every scenario option of sim (and run)
     p.add_argument('--grid', action='append', dest='axes', default=[], type=_grid,
                    metavar='KEY=a:b:step|v1,v2',
                    help='a grid axis over a scenario key (delay s, kp 1/s^2, kd 1/s, wn rad/s '
@@ -51,8 +44,9 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument('--resume', action='store_true', help='continue the sweep DIR holds')
     p.add_argument('--scheduler', metavar='ADDRESS',
                    help='Dask scheduler (tcp://HOST:8786): run the batches on that cluster')
-    p.add_argument('--workers', type=int, help='local processes (default: CPU count)')
-    p.add_argument('--chunk', type=int, default=512, help='scenarios per batch at most (default 512)')
+    p.add_argument('--workers', type=positive_int, help='local processes (default: CPU count)')
+    p.add_argument('--chunk', type=positive_int, default=512,
+                   help='scenarios per batch at most (default 512)')
     p.add_argument('--through-ros', type=int, default=0, metavar='N',
                    help='re-run N sampled points through the ROS graph (lockstep) and report '
                    'their largest deviation from the batch result')
@@ -65,11 +59,7 @@ def main(args: argparse.Namespace) -> int:
     from delay_tools.sweep.grid import parse_axis
     from delay_tools.sweep.report import finish
     try:
-        scenario = Scenario.from_yaml(args.scenario) if args.scenario else default_scenario()
-        scenario = override_scenario(
-            scenario, duration=args.duration, delay=args.delay, channel=channel_options(args),
-            command_delay=args.command_delay, controller=args.controller, model=args.model,
-            gains_file=args.gains)
+        scenario = scenario_from_args(args)
         # --grid and --zip share one list in command-line order: a --zip pairs with the axis
         # given just before it.
         axes = [parse_axis(text, zipped=kind == 'zip') for kind, text in args.axes]
@@ -85,6 +75,10 @@ def main(args: argparse.Namespace) -> int:
     except ImportError as exc:  # pyarrow (points.parquet) or distributed (--scheduler)
         print(f'sweep: {exc}; install the pinned requirements.txt', file=sys.stderr)
         return 1
+    except KeyboardInterrupt:
+        print(f'sweep: interrupted; the points done so far are in {args.out}: rerun with '
+              '--resume to go on', file=sys.stderr)
+        return 130
     if args.json:
         print(json.dumps(report, sort_keys=True, default=str))
     else:

@@ -46,6 +46,7 @@ from delay_plant.integrator import rk4_components
 from delay_plant.models import Arm2DofPlant, make_model
 from delay_plant.plant import PlantStepper, ns_to_s
 from delay_plant.sensor import NoiseSource
+from delay_plant.timebase import ns_from_seconds
 from delay_tools.loop.channel import Channel
 from delay_tools.loop.delay_line import DelayLine
 from delay_tools.loop.scenario import Scenario
@@ -106,7 +107,7 @@ def _schedule(scenario: Scenario, rows: int, period: int, n: int
         released[k] = line.release(t_ns)[1]
     commanded = None
     if scenario.command_delay > 0:
-        command_line: DelayLine[int] = DelayLine(int(round(scenario.command_delay * 1e9)))
+        command_line: DelayLine[int] = DelayLine(ns_from_seconds(scenario.command_delay))
         commanded = np.array([command_line.push_and_release(k * period, k)[1]
                               for k in range(rows)], dtype=np.int64)
     return released, values, commanded
