@@ -17,7 +17,7 @@ from delay_tools.loop.batch import simulate_batch
 from delay_tools.loop.scenario import default_scenario
 from delay_tools.loop.simulator import simulate
 from delay_tools.sweep.engine import run_sweep
-from delay_tools.sweep.grid import apply_point, parse_axis
+from delay_tools.sweep.grid import apply_point, critically_damped_gains, parse_axis
 
 
 def _grid(size: int) -> tuple[str, str]:
@@ -87,7 +87,7 @@ def sweep_bench(*, size: int = 40, duration: float = 10.0, repeats: int = 1,
     rows = []
     for line in local.summary['boundary']:
         wn = float(line['params']['wn'])
-        exact = computed_torque_margin(wn * wn, 2.0 * wn)
+        exact = computed_torque_margin(*critically_damped_gains(wn))
         found = line['max_stable_delay']
         top, low = max(axes[0].values), min(axes[0].values)
         # agreement: |found - exact| <= one step; a margin beyond the grid's largest delay

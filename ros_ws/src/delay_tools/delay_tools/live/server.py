@@ -131,11 +131,6 @@ class LiveServer:
         """The parameters served to clients (name -> JSON or plain text)."""
         return dict(self._params)
 
-    def has_subscribers(self, topic: str) -> bool:
-        """Whether any client is subscribed to ``topic`` now."""
-        channel = self._channels.get(topic)
-        return channel is not None and bool(channel.has_sinks())
-
     def log(self, topic: str, data: bytes, log_time_ns: int) -> None:
         """Send one message's CDR bytes to every subscribed client (never blocks; unknown
         topics are ignored)."""

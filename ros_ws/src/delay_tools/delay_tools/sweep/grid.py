@@ -26,11 +26,17 @@ from delay_tools.errors import ScenarioError, SweepError
 from delay_tools.loop.channel import ChannelModel
 from delay_tools.loop.scenario import Scenario
 
-__all__ = ['Axis', 'apply_point', 'expand', 'parse_axis', 'point_key', 'scenario_hash']
+__all__ = ['Axis', 'apply_point', 'critically_damped_gains', 'expand', 'parse_axis', 'point_key', 'scenario_hash']
 
 _SCENARIO_FIELDS = {'delay', 'duration', 'rate_hz', 'substeps', 'command_delay'}
 _CHANNEL_FIELDS = {f.name for f in fields(ChannelModel)} - {'delay'}
 _MAPPINGS = ('channel', 'model_params', 'controller_model_params', 'noise')
+
+
+def critically_damped_gains(wn: float) -> tuple[float, float]:
+    """(kp, kd) = (wn^2, 2 wn) of the computed-torque PD with natural frequency ``wn`` (rad/s):
+    the one rule behind the ``wn`` grid key, the map's margin curve and the sweep benchmark."""
+    return wn * wn, 2.0 * wn
 
 
 @dataclass(frozen=True)
@@ -130,9 +136,9 @@ def apply_point(scenario: Scenario, point: dict[str, Any], *, seed: int | None =
             data['channel'] = {**data['channel'], key: value}
         elif key == 'wn':
             n = len(data['initial_position'])
-            wn = float(value)
-            data['controller_params'] = {**data['controller_params'], 'kp': [wn * wn] * n,
-                                         'kd': [2.0 * wn] * n}
+            kp, kd = critically_damped_gains(float(value))
+            data['controller_params'] = {**data['controller_params'], 'kp': [kp] * n,
+                                         'kd': [kd] * n}
         else:
             data['controller_params'] = {**data['controller_params'], key: value}
     if seed is not None:

@@ -10,7 +10,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from delay_tools.dde.margin import computed_torque_margin
-from delay_tools.sweep.grid import Axis
+from delay_tools.sweep.grid import Axis, critically_damped_gains
 
 __all__ = ['margin_curve', 'write_map']
 
@@ -22,7 +22,7 @@ def margin_curve(gain_key: str, gains: Sequence[float], base_kd: float | None = 
     out: list[float | None] = []
     for g in gains:
         if gain_key == 'wn':
-            kp, kd = g * g, 2.0 * g
+            kp, kd = critically_damped_gains(g)
         elif gain_key == 'kp' and base_kd is not None:
             kp, kd = g, base_kd
         else:
