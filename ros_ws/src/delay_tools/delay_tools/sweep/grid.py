@@ -26,7 +26,8 @@ from delay_tools.errors import ScenarioError, SweepError
 from delay_tools.loop.channel import ChannelModel
 from delay_tools.loop.scenario import Scenario
 
-__all__ = ['Axis', 'apply_point', 'critically_damped_gains', 'expand', 'parse_axis', 'point_key', 'scenario_hash']
+__all__ = ['Axis', 'apply_point', 'critically_damped_gains', 'expand', 'parse_axis', 'point_key',
+           'scenario_hash']
 
 _SCENARIO_FIELDS = {'delay', 'duration', 'rate_hz', 'substeps', 'command_delay'}
 _CHANNEL_FIELDS = {f.name for f in fields(ChannelModel)} - {'delay'}
