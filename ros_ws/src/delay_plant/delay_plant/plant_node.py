@@ -60,8 +60,9 @@ from .ros_common import (
     stamp_from_ns,
     steady_clock,
 )
+from .scheduling import CpuLatencyRequest, request_fifo_priority
 from .sensor import NoiseModel, NoiseSource
-from .spinning import spin_node_until
+from .spinning import spin_node_until, spin_paced
 from .timebase import (
     MAX_STAMP_LEAD_RANGE,
     MAX_STAMP_LEAD_S,
@@ -143,6 +144,20 @@ class PlantNode(Node):
         p('effort_joint_order', [''], _descriptor(
             'joint order of /effort_controller/commands (std_msgs/Float64MultiArray); '
             'empty = the model\'s joint order'))
+        p('realtime_priority', 50, _descriptor(
+            'realtime: SCHED_FIFO priority (1-99) of the thread that paces the steps when the '
+            'plant runs as its own process; 0 = normal scheduling. Not permitted (no '
+            'CAP_SYS_NICE): a warning, and the run goes on normally scheduled',
+            int_range=(0, 99)))
+        p('cpu_dma_latency', 0, _descriptor(
+            'realtime: while the run lasts, ask the kernel (PM QoS, /dev/cpu_dma_latency) to keep '
+            'CPU wake-up latency at most this, microseconds (0 = the CPUs poll instead of '
+            'halting); -1 = no request. Not permitted: a warning, and the run goes on',
+            int_range=(-1, 1000000)))
+        p('pacing_busy_wait', 0.00015, _descriptor(
+            'realtime: the last part of each period the plant waits for by polling the clock '
+            '(still taking commands) instead of sleeping, s; 0 = sleep to the deadline',
+            float_range=(0.0, 0.01)))
         declare_model_parameters(self)
         p('noise', 'none', _descriptor('position measurement noise: none, chirp or white'))
         p('noise_amplitude', 0.03, _descriptor('chirp amplitude / white standard deviation, rad',
@@ -239,6 +254,14 @@ class PlantNode(Node):
         self._wait_timer = self.create_timer(0.01, self._wait_for_graph, clock=steady_clock())
         self._watchdog: Any = None
         self._rt_base: float | None = None
+        #: Realtime: the steps are paced by the caller's loop (:func:`_run`: the plant's own
+        #: process) through :meth:`realtime_next_due`, not by a wall-clock timer.
+        self.paced = False
+        self.realtime_priority = int(gp('realtime_priority').value)
+        self.cpu_dma_latency = int(gp('cpu_dma_latency').value)
+        self.pacing_busy_wait = float(gp('pacing_busy_wait').value)
+        #: Realtime: what the operating system granted (:mod:`delay_plant.scheduling`).
+        self.os_grants: dict[str, str] = {}
 
     # -- the protocol's counters, as the node's attributes ---------------------------------------
     @property
@@ -302,10 +325,19 @@ class PlantNode(Node):
         if self.mode == 'lockstep':
             self._watchdog = self.create_timer(0.05, self._check_deadline, clock=steady_clock())
             self._publish_tick()
+        elif self.paced:
+            self._rt_base = time.monotonic()  # tick 0 is due now; _run's loop steps it
         else:
             self._watchdog = self.create_timer(seconds_from_ns(self.stepper.period_ns),
                                               self._realtime_step,
                                               clock=steady_clock())
+
+    def realtime_next_due(self) -> float | None:
+        """Realtime, paced: the monotonic wall time (s) the next period's step is due; None
+        before the run started."""
+        if self._rt_base is None:
+            return None
+        return self._rt_base + self.tick * self.stepper.period_ns * 1e-9
 
     # -- publishing ----------------------------------------------------------------------------
     def _t_ns(self) -> int:
@@ -428,6 +460,8 @@ class PlantNode(Node):
         now = time.monotonic()
         if self._rt_base is None:
             self._rt_base = now
+        if self.finished.done():
+            return
         due = int((now - self._rt_base) * 1e9) // self.stepper.period_ns
         for i in range(max(1, min(due - self.tick + 1, MAX_CATCH_UP))):
             if self.finished.done() or not self._realtime_period(catch_up=i > 0):
@@ -466,9 +500,11 @@ class PlantNode(Node):
         if late is not None and not self.finished.done():
             self._fail(late)
 
-    def _publish_diagnostics(self, level: bytes, message: str) -> None:
+    def _publish_diagnostics(self, level: bytes, message: str, *,
+                             statistics: bool = True) -> None:
         wall = max(time.monotonic() - self.started_wall, 1e-9) if self.started_wall else 0.0
-        self.diag_pub.publish(diagnostic_array('plant', message, self.protocol.status_values(wall),
+        values = {**self.protocol.status_values(wall, statistics=statistics), **self.os_grants}
+        self.diag_pub.publish(diagnostic_array('plant', message, values,
                                                level=level, stamp_ns=self.protocol.t_ns))
 
     def period_statistics(self) -> dict[str, float]:
@@ -477,8 +513,10 @@ class PlantNode(Node):
 
     def _publish_status(self) -> None:
         if not self.finished.done():
+            # without the period statistics: walking every period so far would stall the
+            # realtime steps once a second (milliseconds after a minute at 1 kHz)
             self._publish_diagnostics(DiagnosticStatus.OK, 'running' if self.started_wall
-                                      else 'waiting for endpoints')
+                                      else 'waiting for endpoints', statistics=False)
 
     def _finish(self) -> None:
         if self.finished.done():
@@ -503,12 +541,41 @@ class PlantNode(Node):
 ACK_DEADLINE_S = 25.0
 
 
+def _request_realtime(node: PlantNode, latency: CpuLatencyRequest) -> None:
+    """Realtime, own process: SCHED_FIFO for this (the pacing) thread and the CPU latency
+    request; each outcome is logged and goes into the plant's /diagnostics."""
+    for key, grant in (('realtime_priority', request_fifo_priority(node.realtime_priority)),
+                       ('cpu_dma_latency', latency.hold())):
+        node.os_grants[key] = grant.detail if grant.granted else \
+            (f'not granted: {grant.detail}' if grant.requested else 'not requested')
+        if grant.requested and not grant.granted:
+            node.get_logger().warn(f'{grant.requested} not granted: {grant.detail}; the '
+                                   'period steps may come late')
+        elif grant.granted:
+            node.get_logger().info(f'realtime: {grant.detail}')
+
+
 def _run(node: PlantNode) -> int:
-    """Spin until the run ends; a runtime fault fails it. Exit code 0 = completed, 1 = failed."""
+    """Spin until the run ends; a runtime fault fails it. Exit code 0 = completed, 1 = failed.
+
+    Realtime: this thread paces the steps itself (:func:`delay_plant.spinning.spin_paced`),
+    under SCHED_FIFO and with the CPU latency request when the operating system grants them.
+    """
+    latency = CpuLatencyRequest(node.cpu_dma_latency)
+    loop = None
+    if node.mode == 'realtime':
+        node.paced = True
+        _request_realtime(node, latency)
+
+        def loop(executor: Any) -> None:
+            spin_paced(executor, node.finished.done, node.realtime_next_due, node._realtime_step,
+                       busy_wait=node.pacing_busy_wait)
     try:
-        spin_node_until(node, node.finished.done)
+        spin_node_until(node, node.finished.done, loop=loop)
     except (PlantError, ValueError) as exc:  # a runtime fault: report it like any failure
         node._fail(f'runtime error: {exc}')
+    finally:
+        latency.release()
     ok = bool(node.finished.done() and node.finished.result())
     if not node.context.ok():  # stopped by a signal or a shutdown: nothing to acknowledge
         return 0 if ok else 1

@@ -307,8 +307,14 @@ class PlantProtocol:
         }
 
     # -- reports -------------------------------------------------------------------------------
-    def status_values(self, wall_seconds: float) -> dict[str, str]:
-        """The counters the plant's /diagnostics carry (key -> formatted value)."""
+    def status_values(self, wall_seconds: float, *,
+                      statistics: bool = True) -> dict[str, str]:
+        """The counters the plant's /diagnostics carry (key -> formatted value).
+
+        ``statistics``: include the realtime period statistics (:meth:`period_statistics`).
+        They walk every period of the run so far (milliseconds after a minute at 1 kHz), so the
+        1 Hz status of a running plant leaves them out and the final one carries them.
+        """
         values = {
             'ticks_published': str(self.published),
             'periods_integrated': str(self.tick),
@@ -320,7 +326,9 @@ class PlantProtocol:
             'watchdog_episodes': str(self.watchdog_episodes),
             'watchdog_ticks': str(self.watchdog_ticks),
         }
-        values.update({k: f'{v:.3f}' for k, v in self.period_statistics().items()})
+        if statistics:
+            values.update({k: f'{v:.6f}' if k == 'periods_on_time' else f'{v:.3f}'
+                           for k, v in self.period_statistics().items()})
         return values
 
     def summary(self, wall_seconds: float) -> list[str]:
@@ -333,7 +341,9 @@ class PlantProtocol:
             'rejected')]
         if self.mode == 'realtime':
             stats = self.period_statistics()
-            lines.append('realtime: ' + ', '.join(f'{k} {v:.1f}' for k, v in stats.items()) +
+            lines.append('realtime: ' + ', '.join(
+                f'{k} {v:.4f}' if k == 'periods_on_time' else f'{k} {v:.1f}'
+                for k, v in stats.items()) +
                          f'; watchdog episodes {self.watchdog_episodes} '
                          f'({self.watchdog_ticks} periods)')
         return lines

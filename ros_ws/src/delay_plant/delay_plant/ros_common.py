@@ -8,6 +8,7 @@ JointState joint-name check and reorder (plant commands and controller measureme
 
 from __future__ import annotations
 
+import gc
 import os
 import signal
 import threading
@@ -150,7 +151,9 @@ def run_node(name: str, build: Callable[[], NodeT], run: Callable[[NodeT], int] 
     a ``refuse`` type raised by ``build`` (and by ``run`` too when ``refuse_while_running``) is
     logged on the ``name`` logger as "refusing to start: ..." and gives exit code 2. Finally
     ``finish(node)`` (its non-None result replaces the code, except after a refusal),
-    ``node.destroy_node()`` and ``rclpy.try_shutdown()``.
+    ``node.destroy_node()`` and ``rclpy.try_shutdown()``. Before ``run`` the objects built so
+    far are frozen out of the garbage collector (``gc.freeze``): a full collection in the run
+    does not walk them.
 
     Returns:
         The process exit code.
@@ -170,6 +173,10 @@ def run_node(name: str, build: Callable[[], NodeT], run: Callable[[NodeT], int] 
             refused = True
             rclpy.logging.get_logger(name).error(f'refusing to start: {exc}')
         else:
+            # Everything built so far lives as long as the process: out of the collector's
+            # sight, so a full collection during the run does not walk it (milliseconds).
+            gc.collect()
+            gc.freeze()
             code = run(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

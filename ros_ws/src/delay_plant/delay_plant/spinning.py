@@ -17,6 +17,7 @@ strategy it ran.
 from __future__ import annotations
 
 import os
+import time
 from typing import Any, Callable
 
 from rclpy.context import Context
@@ -145,15 +146,51 @@ def spin_until(executor: Any, done: Callable[[], bool], *,
         executor.spin_once(timeout_sec=timeout_sec)
 
 
+def spin_paced(executor: Any, done: Callable[[], bool], next_due: Callable[[], float | None],
+               on_due: Callable[[], None], *, busy_wait: float = 0.0,
+               clock: Callable[[], float] = time.monotonic) -> None:
+    """Run ``executor``'s callbacks, and ``on_due()`` whenever the deadline ``next_due()`` came.
+
+    The realtime plant's loop: it waits for its messages in ``spin_once`` until ``busy_wait``
+    seconds before the deadline (monotonic ``clock`` seconds), then polls the clock, still taking
+    whatever message arrives (``spin_once(0)``), and calls ``on_due()`` at the deadline. A
+    sleeping CPU wakes up late (README "Benchmark", realtime); polling the last stretch keeps
+    the step on time. ``next_due()`` None: no deadline yet (wait :data:`SPIN_TIMEOUT`). Stops
+    when ``done()`` or the context shuts down.
+    """
+    context = executor.context
+    while context.ok() and not done():
+        due = next_due()
+        if due is None:
+            executor.spin_once(timeout_sec=SPIN_TIMEOUT)
+            continue
+        wait = due - clock()
+        if wait > busy_wait:
+            executor.spin_once(timeout_sec=min(wait - busy_wait, SPIN_TIMEOUT))
+            continue
+        while clock() < due and context.ok():
+            executor.spin_once(timeout_sec=0.0)
+        on_due()
+        # behind schedule the deadline is already past: still take one message per step
+        executor.spin_once(timeout_sec=0.0)
+
+
 def spin_node_until(node: Node, done: Callable[[], bool], *, strategy: str | None = None,
-                    executor: Any = None) -> None:
-    """Spin ``node`` alone with the chosen strategy until ``done()`` or shutdown."""
+                    executor: Any = None,
+                    loop: Callable[[Any], None] | None = None) -> None:
+    """Spin ``node`` alone with the chosen strategy until ``done()`` or shutdown.
+
+    ``loop(executor)``: the loop to run instead of :func:`spin_until` (e.g. :func:`spin_paced`).
+    """
     own = executor is None
     if own:
         executor = make_executor(context=node.context, strategy=strategy)
     executor.add_node(node)
     try:
-        spin_until(executor, done)
+        if loop is not None:
+            loop(executor)
+        else:
+            spin_until(executor, done)
     finally:
         executor.remove_node(node)
         if own:

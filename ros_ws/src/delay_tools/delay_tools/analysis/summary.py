@@ -12,11 +12,13 @@ from delay_tools.analysis.metrics import max_abs, rms
 from delay_tools.bags.signals import RunSignals, load_signals
 from delay_tools.errors import BagError
 
-__all__ = ['REALTIME_KEYS', 'format_summary', 'summarize', 'tracking_error']
+__all__ = ['REALTIME_KEYS', 'SCHEDULING_KEYS', 'format_summary', 'summarize', 'tracking_error']
 
 #: The plant's realtime period statistics (its final /diagnostics) the summary carries.
 REALTIME_KEYS = ('deadline_misses', 'periods_on_time', 'achieved_rate_hz', 'period_p50_us',
                  'period_p99_us', 'period_max_us')
+#: The plant's realtime scheduling outcomes (text: what was granted, or why not).
+SCHEDULING_KEYS = ('realtime_priority', 'cpu_dma_latency')
 
 
 def tracking_error(signals: RunSignals) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
@@ -53,7 +55,9 @@ def summarize(path: str | Path) -> dict[str, Any]:
     wall = float(diag.get('wall_seconds', 'nan'))
     sim = float(diag.get('sim_seconds', 'nan'))
     ticks = int(diag.get('ticks_published', len(states.stamp_ns)))
-    realtime = {key: float(diag[key]) for key in REALTIME_KEYS if key in diag}
+    realtime: dict[str, Any] = {key: float(diag[key]) for key in REALTIME_KEYS if key in diag}
+    if realtime:  # what the operating system granted the plant (delay_plant.scheduling)
+        realtime.update({key: diag[key] for key in SCHEDULING_KEYS if key in diag})
     return {
         'bag': str(Path(path)),
         'joints': joints,
@@ -94,4 +98,8 @@ def format_summary(summary: dict[str, Any]) -> str:
                      f"achieved {rt.get('achieved_rate_hz', 0):.1f} Hz, period p50/p99/max "
                      f"{rt.get('period_p50_us', 0):.0f}/{rt.get('period_p99_us', 0):.0f}/"
                      f"{rt.get('period_max_us', 0):.0f} us")
+        granted = [str(rt[key]) if not str(rt[key]).startswith('not ') else f'{key} {rt[key]}'
+                   for key in SCHEDULING_KEYS if key in rt]
+        if granted:
+            lines.append('realtime scheduling: ' + '; '.join(granted))
     return '\n'.join(lines)
