@@ -70,6 +70,17 @@ def test_bench_refuses_zero_steps_and_repeats(capsys) -> None:
         assert 'must be >= 1' in capsys.readouterr().err
 
 
+def test_bench_refuses_bad_realtime_options(capsys) -> None:
+    for argv, text in ((['--realtime-rates', 'fast'], '--realtime-rates'),
+                       (['--realtime-rates', '0'], '--realtime-rates > 0'),
+                       (['--realtime-seconds', '-1'], '--realtime-seconds must be >= 0'),
+                       (['--cases', 'realtime_graph_1000hz', '--realtime-seconds', '0'],
+                        'needs --realtime-seconds > 0'),
+                       (['--cases', 'realtime_graph_7hz'], 'unknown case')):
+        assert main(['bench', *argv]) == 2, argv
+        assert text in capsys.readouterr().err, argv
+
+
 def test_analyze_refuses_a_huge_window(tmp_path, capsys) -> None:
     with pytest.raises(SystemExit) as exc:
         main(['analyze', str(tmp_path), '--window', '1e308:'])

@@ -17,6 +17,7 @@ monotonic wall-clock seconds (``time.monotonic()``); simulation times are intege
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Sequence
 
 import numpy as np
 
@@ -29,6 +30,39 @@ RELAY_REPORT_PERIOD = 1.0
 #: Longest wait past a missed deadline for a relay report newer than the tick (s).
 RELAY_REPORT_GRACE = 3.0
 COMMAND_PAIRINGS = ('stamp', 'sequence')
+
+
+def period_statistics(step_wall: Sequence[float], period_ns: int) -> dict[str, float]:
+    """The statistics of a paced loop's steps: rate, period percentiles, deadlines.
+
+    Args:
+        step_wall: monotonic wall time of each step, s, shape (K,); step k is due at
+            ``step_wall[0] + k * period``.
+        period_ns: the target period, ns.
+
+    Returns:
+        ``achieved_rate_hz``; ``period_p50_us``/``p95``/``p99``/``max`` and ``jitter_p99_us``
+        (|period - target|) in microseconds; ``deadline_misses``: steps that began more than one
+        period after their scheduled time, i.e. after the next step was due;
+        ``periods_on_time``: the fraction of periods (step to step) within half a period of the
+        target. Empty with fewer than 3 steps.
+    """
+    if len(step_wall) < 3:
+        return {}
+    walls = np.asarray(step_wall, dtype=np.float64)
+    periods = np.diff(walls) * 1e6
+    target = period_ns * 1e-3
+    lateness = walls - walls[0] - np.arange(len(walls)) * (period_ns * 1e-9)
+    return {
+        'achieved_rate_hz': 1e6 / float(np.mean(periods)),
+        'period_p50_us': float(np.percentile(periods, 50)),
+        'period_p95_us': float(np.percentile(periods, 95)),
+        'period_p99_us': float(np.percentile(periods, 99)),
+        'period_max_us': float(np.max(periods)),
+        'jitter_p99_us': float(np.percentile(np.abs(periods - target), 99)),
+        'deadline_misses': float(np.count_nonzero(lateness > period_ns * 1e-9)),
+        'periods_on_time': float(np.mean(np.abs(periods - target) <= 0.5 * target)),
+    }
 
 
 def check_mode(mode: str) -> None:
@@ -289,22 +323,7 @@ class PlantProtocol:
         time (first step + k periods), i.e. after the next step was due. ``periods_on_time``:
         the fraction of periods (step to step) within half a period of the target.
         """
-        if len(self.step_wall) < 3:
-            return {}
-        walls = np.asarray(self.step_wall)
-        periods = np.diff(walls) * 1e6
-        target = self.period_ns * 1e-3
-        lateness = walls - walls[0] - np.arange(len(walls)) * (self.period_ns * 1e-9)
-        return {
-            'achieved_rate_hz': 1e6 / float(np.mean(periods)),
-            'period_p50_us': float(np.percentile(periods, 50)),
-            'period_p95_us': float(np.percentile(periods, 95)),
-            'period_p99_us': float(np.percentile(periods, 99)),
-            'period_max_us': float(np.max(periods)),
-            'jitter_p99_us': float(np.percentile(np.abs(periods - target), 99)),
-            'deadline_misses': float(np.count_nonzero(lateness > self.period_ns * 1e-9)),
-            'periods_on_time': float(np.mean(np.abs(periods - target) <= 0.5 * target)),
-        }
+        return period_statistics(self.step_wall, self.period_ns)
 
     # -- reports -------------------------------------------------------------------------------
     def status_values(self, wall_seconds: float, *,

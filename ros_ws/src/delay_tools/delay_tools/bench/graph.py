@@ -148,9 +148,16 @@ def multiprocess_floor(steps: int, strategy: str | None = None) -> float:
     return float(match.group(1))
 
 
+#: Ticks of the offline case at least: the default scenario's 10 s (``python -m delay_tools
+#: sim`` as a user runs it); 3000 ticks take 50 ms, too short to time on a shared machine.
+OFFLINE_MIN_STEPS = 10001
+
+
 def offline(steps: int) -> float:
-    """Steps/s of the offline simulator on the default scenario."""
+    """Steps/s of the offline simulator on the default scenario (at least
+    :data:`OFFLINE_MIN_STEPS` ticks)."""
     from delay_tools.loop.simulator import simulate
+    steps = max(steps, OFFLINE_MIN_STEPS)
     start = time.perf_counter()
     simulate(Scenario(duration=(steps - 1) / 1000.0))
     return steps / (time.perf_counter() - start)
@@ -196,20 +203,39 @@ def bench_main(args: Any) -> int:
     ensure_domain_id()
     strategy = executor_strategy()
     cases = bench_cases()
+    from delay_tools.bench.realtime import realtime_cases, run_realtime_case
+    realtime_seconds = float(getattr(args, 'realtime_seconds', 0.0) or 0.0)
+    try:
+        rates = [float(r) for r in str(getattr(args, 'realtime_rates', '') or '').split(',')
+                 if r.strip()]
+    except ValueError:
+        print(f'bench: --realtime-rates {args.realtime_rates!r}: expected comma-separated Hz',
+              file=sys.stderr)
+        return 2
+    if realtime_seconds < 0 or any(not r > 0 for r in rates):
+        print('bench: --realtime-seconds must be >= 0 and --realtime-rates > 0', file=sys.stderr)
+        return 2
+    rt_cases = realtime_cases(rates, realtime_seconds) if realtime_seconds > 0 else {}
     # Old names: the floor of the strategy the loop runs with.
     aliases = {'inprocess_floor': f'inprocess_floor_{strategy}',
                'multiprocess_floor': f'multiprocess_floor_{strategy}'}
     if getattr(args, 'cases', None):
         wanted = [aliases.get(w, w) for w in args.cases.split(',')]
-        unknown = set(wanted) - set(cases)
+        every_rt = realtime_cases(rates or [1000.0], realtime_seconds or 60.0)
+        unknown = set(wanted) - set(cases) - set(rt_cases) - set(every_rt)
         if unknown:
             print(f'bench: unknown case(s) {sorted(unknown)}; known: '
-                  f'{sorted(cases) + sorted(aliases)}', file=sys.stderr)
+                  f'{sorted(cases) + sorted(aliases) + sorted(every_rt)}', file=sys.stderr)
             return 2
-        cases = {name: cases[name] for name in wanted}
+        if any(w in every_rt and w not in rt_cases for w in wanted):
+            print('bench: a realtime case needs --realtime-seconds > 0 and its rate in '
+                  '--realtime-rates', file=sys.stderr)
+            return 2
+        rt_cases = {name: rt_cases[name] for name in wanted if name in rt_cases}
+        cases = {name: cases[name] for name in wanted if name in cases}
     load_start = os.getloadavg()
     samples: dict[str, list[float]] = {name: [] for name in cases}
-    expect(args.repeats * len(cases))
+    expect(args.repeats * len(cases) + len(rt_cases))
     for repeat in range(args.repeats):
         for name, case in cases.items():
             value = case(args.steps)
@@ -217,6 +243,19 @@ def bench_main(args: Any) -> int:
             samples[name].append(value)
             print(f'bench: repeat {repeat + 1}/{args.repeats} {name}: {value:.1f} steps/s',
                   file=sys.stderr)
+    realtime: dict[str, dict[str, Any]] = {}
+    for name, (kind, rate) in rt_cases.items():  # once each: every run is a minute
+        realtime[name] = run_realtime_case(kind, rate, realtime_seconds)
+        step(f"{name} {100 * realtime[name].get('periods_on_time', 0.0):.2f} % on time")
+        print(f"bench: {name}: {100 * realtime[name].get('periods_on_time', 0.0):.3f} % of "
+              f'periods on time', file=sys.stderr)
+    for name, entry in realtime.items():
+        floor_name = name.replace('_graph_', '_floor_')
+        if name.startswith('realtime_graph_') and floor_name in realtime:
+            floor_on_time = realtime[floor_name].get('periods_on_time')
+            entry['floor'] = floor_name
+            entry['ratio_on_time_to_floor'] = (entry.get('periods_on_time', 0.0) / floor_on_time
+                                               if floor_on_time else None)
     med = {name: statistics.median(values) for name, values in samples.items()}
     for old, new in aliases.items():
         if new in med:
@@ -258,6 +297,7 @@ def bench_main(args: Any) -> int:
         'ratio_live_to_recorded': paired('multiprocess_graph_live', 'multiprocess_graph_recorded')
         if 'multiprocess_graph_recorded' in samples else None,
         'live_ratio_target': LIVE_RATIO_TARGET,
+        'realtime': realtime, 'realtime_seconds': realtime_seconds,
         'cpu_count': os.cpu_count(), 'load_average': os.getloadavg(),
         'load_average_start': load_start,
     }
@@ -278,6 +318,20 @@ def bench_main(args: Any) -> int:
     if report['ratio_live_to_recorded'] is not None:
         print(f"live view, no client: {report['ratio_live_to_recorded']:.3f} of the recorded "
               f'main job (median of paired ratios; target >= {LIVE_RATIO_TARGET:.2f})')
+    if realtime:
+        print(f"{'realtime case':<30}{'on time':>10}{'misses':>8}{'rate Hz':>10}"
+              f"{'p50/p99/max period us':>24}{'lost':>6}  scheduling")
+    for name, entry in realtime.items():
+        period = '/'.join(f"{entry.get(k, float('nan')):.0f}"
+                          for k in ('period_p50_us', 'period_p99_us', 'period_max_us'))
+        lost = entry.get('messages_lost')
+        print(f"{name:<30}{100 * entry.get('periods_on_time', 0.0):>9.2f}%"
+              f"{entry.get('deadline_misses', 0):>8.0f}{entry.get('achieved_rate_hz', 0):>10.1f}"
+              f"{period:>24}{'-' if lost is None else lost:>6}  "
+              f"{entry.get('realtime_priority', '-')}; {entry.get('cpu_dma_latency', '-')}")
+    if realtime:
+        print(f'realtime target: >= {100 * 0.999:.1f} % of periods within half a period, rate '
+              'within 0.5 %, nothing lost; the floor is the same pacing loop with no work')
     print(f'load average: {load_start[0]:.2f} at the start, {os.getloadavg()[0]:.2f} at the end '
           f'on {os.cpu_count()} cores')
     return 0

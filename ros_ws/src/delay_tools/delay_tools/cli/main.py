@@ -43,6 +43,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     bench_p.add_argument('--json', action='store_true', help='print one JSON object')
     bench_p.add_argument('--cases', help='comma-separated subset, e.g. '
                          'multiprocess_graph,multiprocess_floor (default: all)')
+    bench_p.add_argument('--realtime-seconds', type=float, default=60.0,
+                         help='wall seconds of each realtime case: the main job in --mode '
+                         'realtime and the pacing floor, once per rate (60; 0 = none)')
+    bench_p.add_argument('--realtime-rates', default='1000,2000',
+                         help='comma-separated rates of the realtime cases, Hz (1000,2000)')
     from delay_tools.cli.analyze import add_parsers as add_analysis_parsers
     add_analysis_parsers(sub)
     from delay_tools.cli.gomez import add_parsers as add_gomez_parsers
