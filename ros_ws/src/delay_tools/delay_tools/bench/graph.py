@@ -249,13 +249,13 @@ def bench_main(args: Any) -> int:
         step(f"{name} {100 * realtime[name].get('periods_on_time', 0.0):.2f} % on time")
         print(f"bench: {name}: {100 * realtime[name].get('periods_on_time', 0.0):.3f} % of "
               f'periods on time', file=sys.stderr)
-    for name, entry in realtime.items():
+    for name, measured in realtime.items():
         floor_name = name.replace('_graph_', '_floor_')
         if name.startswith('realtime_graph_') and floor_name in realtime:
             floor_on_time = realtime[floor_name].get('periods_on_time')
-            entry['floor'] = floor_name
-            entry['ratio_on_time_to_floor'] = (entry.get('periods_on_time', 0.0) / floor_on_time
-                                               if floor_on_time else None)
+            measured['floor'] = floor_name
+            measured['ratio_on_time_to_floor'] = (
+                measured.get('periods_on_time', 0.0) / floor_on_time if floor_on_time else None)
     med = {name: statistics.median(values) for name, values in samples.items()}
     for old, new in aliases.items():
         if new in med:
