@@ -160,6 +160,8 @@ class ControllerNode(Node):
         self.state_sub = self.create_subscription(JointState, '/joint_states/delayed',
                                                   self._on_delayed, self.qos)
         self.command_pub: Any = None
+        self._command_msg = JointState(name=self.joint_names)
+        self._reference_msg = JointState(name=self.joint_names)
         self.reference_pub: Any = None
         self.ready = False
         self.stopped: str | None = None
@@ -251,18 +253,18 @@ class ControllerNode(Node):
     def _answer(self, t_ns: int, sample: Measurement) -> None:
         command: Command = self.law.step(t_ns, sample)
         stamp = stamp_from_ns(t_ns)
-        ref = JointState()
+        # One message each, refilled per answer (publish serializes at once). The command
+        # first: the plant waits for it (lockstep); the reference is only recorded.
+        cmd = self._command_msg
+        cmd.header.stamp = stamp
+        cmd.effort = command.effort.tolist()
+        self.command_pub.publish(cmd)
+        ref = self._reference_msg
         ref.header.stamp = stamp
-        ref.name = self.joint_names
         ref.position = command.reference.position.tolist()
         ref.velocity = command.reference.velocity.tolist()
         ref.effort = command.reference.acceleration.tolist()
-        cmd = JointState()
-        cmd.header.stamp = stamp
-        cmd.name = self.joint_names
-        cmd.effort = command.effort.tolist()
         self.reference_pub.publish(ref)
-        self.command_pub.publish(cmd)
         self.answered += 1
 
 

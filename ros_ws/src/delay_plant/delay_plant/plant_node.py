@@ -196,6 +196,8 @@ class PlantNode(Node):
             f1=float(gp('noise_f1').value), seed=int(gp('noise_seed').value),
             velocity_amplitude=float(gp('noise_velocity_amplitude').value)), n)
         self.state = np.concatenate((q0, qd0))
+        self._state_msg = JointState(name=self.joint_names)
+        self._clock_msg = Clock()
         self.applied = np.zeros(n)
         self.last_ticks = int(round(float(gp('duration').value) * float(gp('rate_hz').value)))
         self.startup_timeout = float(gp('startup_timeout').value)
@@ -348,10 +350,8 @@ class PlantNode(Node):
         t_ns = self.protocol.t_ns
         stamp = stamp_from_ns(t_ns)
         n = self.stepper.n_joints
-        self.clock_pub.publish(Clock(clock=stamp))
-        msg = JointState()
+        msg = self._state_msg  # one message, refilled per tick (publish serializes at once)
         msg.header.stamp = stamp
-        msg.name = self.joint_names
         msg.velocity = self.state[n:].tolist()
         msg.effort = self.applied.tolist()
         if self.truth_pub is not None:
@@ -364,6 +364,9 @@ class PlantNode(Node):
         else:
             msg.position = self.state[:n].tolist()
         self.state_pub.publish(msg)
+        # the clock after the state: the relay, first on the tick's path, starts sooner
+        self._clock_msg.clock = stamp
+        self.clock_pub.publish(self._clock_msg)
         self.protocol.tick_published(time.monotonic())
 
     # -- commands ------------------------------------------------------------------------------
