@@ -123,17 +123,21 @@ def multiprocess_graph(steps: int, *, record: bool = False, live: bool = False) 
     return int(match.group(1)) / float(match.group(2))
 
 
-def multiprocess_floor(steps: int, strategy: str | None = None) -> float:
-    """Lockstep steps/s of the bare ping-pong as three processes (executor ``strategy``)."""
+def multiprocess_floor(steps: int, strategy: str | None = None, *,
+                       taker: bool = False) -> float:
+    """Lockstep steps/s of the bare ping-pong as three processes (executor ``strategy``);
+    ``taker``: four, with the recorder's floor taking every message in 5 ms batches."""
     from delay_plant.spinning import executor_strategy
     from delay_tools.launch.launcher import child_environment
     env = child_environment()
     base = [sys.executable, '-m', 'delay_tools.bench.pingpong', '--executor',
             executor_strategy(strategy)]
+    roles = ('forwarder', 'responder', 'taker') if taker else ('forwarder', 'responder')
     others = [subprocess.Popen(base + ['--role', role], env=env, stdout=subprocess.DEVNULL,
-                               stderr=subprocess.DEVNULL) for role in ('forwarder', 'responder')]
+                               stderr=subprocess.DEVNULL) for role in roles]
     try:
-        out = subprocess.run(base + ['--role', 'source', '--steps', str(steps)], env=env,
+        out = subprocess.run(base + ['--role', 'source', '--steps', str(steps),
+                                     *(['--with-taker'] if taker else [])], env=env,
                              capture_output=True, text=True, timeout=300, check=True).stdout
     finally:
         for proc in others:
@@ -191,6 +195,9 @@ def bench_cases() -> dict[str, Callable[[int], float]]:
             lambda n, s=strategy: inprocess_floor(n, s)  # type: ignore[misc]
         cases[f'multiprocess_floor_{strategy}'] = \
             lambda n, s=strategy: multiprocess_floor(n, s)  # type: ignore[misc]
+        # the main job's floor: the same with a fourth process taking every message
+        cases[f'multiprocess_floor_recorded_{strategy}'] = \
+            lambda n, s=strategy: multiprocess_floor(n, s, taker=True)  # type: ignore[misc]
     cases['offline_simulator'] = offline
     return cases
 
@@ -261,8 +268,9 @@ def bench_main(args: Any) -> int:
         if new in med:
             med[old] = med[new]
 
-    def best_floor(kind: str) -> str | None:
-        floors = [f'{kind}_floor_{s}' for s in STRATEGIES if f'{kind}_floor_{s}' in med]
+    def best_floor(kind: str, variant: str = '') -> str | None:
+        floors = [f'{kind}_floor_{variant}{s}' for s in STRATEGIES
+                  if f'{kind}_floor_{variant}{s}' in med]
         return max(floors, key=lambda f: med[f]) if floors else None
 
     def paired(graph: str, floor: str | None) -> float | None:
@@ -283,6 +291,15 @@ def bench_main(args: Any) -> int:
             entry.update({'floor': floor, 'floor_steps_per_second': med[floor],
                           'ratio_to_floor': ratio, 'ratio_target': RATIO_TARGET,
                           'meets_ratio_target': ratio is not None and ratio >= RATIO_TARGET})
+        recorded_floor = best_floor(kind, 'recorded_') if name.endswith('graph_recorded') \
+            else None
+        if recorded_floor is not None:  # the floor with a fourth process taking every message
+            ratio = paired(name, recorded_floor)
+            entry.update({'recorded_floor': recorded_floor,
+                          'recorded_floor_steps_per_second': med[recorded_floor],
+                          'ratio_to_recorded_floor': ratio,
+                          'meets_ratio_to_recorded_floor': ratio is not None and
+                          ratio >= RATIO_TARGET})
         figures[name] = entry
     report = {
         'steps': args.steps, 'repeats': args.repeats, 'executor_strategy': strategy,
@@ -305,14 +322,16 @@ def bench_main(args: Any) -> int:
         print(json.dumps(report, sort_keys=True))
         return 0
     print(f'executor strategy: {strategy}')
-    print(f"{'case':<30}{'median steps/s':>16}{'target':>9}{'/ best floor':>14}   samples")
+    print(f"{'case':<38}{'median steps/s':>16}{'target':>9}{'/ best floor':>14}   samples")
     for name, entry in figures.items():
         shown = ', '.join(f'{v:.0f}' for v in entry['samples'])
         target = f"{entry['target']:.0f}" if 'target' in entry else '-'
         ratio = entry.get('ratio_to_floor')
         ratio_text = f'{ratio:.3f}' if ratio is not None else '-'
-        print(f"{name:<30}{entry['median_steps_per_second']:>16.1f}{target:>9}"
-              f"{ratio_text:>14}   {shown}")
+        recorded = entry.get('ratio_to_recorded_floor')
+        extra = f'   ({recorded:.3f} of the 4-process floor)' if recorded is not None else ''
+        print(f"{name:<38}{entry['median_steps_per_second']:>16.1f}{target:>9}"
+              f"{ratio_text:>14}   {shown}{extra}")
     print(f'ratios: median of paired ratios to the best floor of the same kind (target >= '
           f'{RATIO_TARGET:.2f})')
     if report['ratio_live_to_recorded'] is not None:

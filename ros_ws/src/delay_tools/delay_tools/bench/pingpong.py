@@ -4,6 +4,10 @@
 bytes on /joint_states/delayed (like the relay), ``responder`` pairs a tick with a forwarded state and
 publishes /reference and /joint_command (like the controller); ``source`` publishes the next tick
 when the command arrives. Same QoS, same message types, same sizes as the real graph.
+
+``taker`` is the floor of the recorder: a fourth process subscribed to the five topics that
+takes every message (raw bytes and message info) in batches every 5 ms, as the recorder does,
+and writes nothing. The source then also waits for it to match.
 """
 
 from __future__ import annotations
@@ -30,9 +34,11 @@ NAMES = ['joint1', 'joint2']
 class Source(Node):
     """Publishes tick k, waits for the command of tick k, publishes tick k+1 ... ``steps`` times."""
 
-    def __init__(self, steps: int, **kwargs: Any) -> None:
+    def __init__(self, steps: int, *, taker: bool = False, **kwargs: Any) -> None:
         super().__init__('pingpong_source', **kwargs)
         self.steps = steps
+        #: /clock readers to wait for: the responder (and the taker).
+        self.clock_readers = 2 if taker else 1
         self.k = 0
         self.finished: Future = Future()
         self.started = 0.0
@@ -44,8 +50,9 @@ class Source(Node):
         self.timer = self.create_timer(0.01, self._start, clock=steady_clock())
 
     def _start(self) -> None:
-        if self.sub.get_publisher_count() < 1 or self.state_pub.get_subscription_count() < 1 or \
-                self.clock_pub.get_subscription_count() < 1:
+        if self.sub.get_publisher_count() < 1 or \
+                self.state_pub.get_subscription_count() < self.clock_readers or \
+                self.clock_pub.get_subscription_count() < self.clock_readers:
             return
         self.timer.cancel()
         self.started = time.perf_counter()
@@ -80,6 +87,34 @@ class Forwarder(Node):
         self.pub = self.create_publisher(JointState, '/joint_states/delayed', qos)
         self.sub = self.create_subscription(JointState, '/joint_states', self.pub.publish, qos,
                                             raw=True)
+
+
+#: The loop topics a recorder takes, and their types.
+TAKEN_TOPICS = (('/clock', Clock), ('/joint_states', JointState),
+                ('/joint_states/delayed', JointState), ('/reference', JointState),
+                ('/joint_command', JointState))
+#: The taker's batch period (the recorder's default ``poll_period``), s.
+TAKE_PERIOD = 0.005
+
+
+class Taker(Node):
+    """Subscribes to every loop topic; :meth:`take_all` takes whatever is queued (no callbacks)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('pingpong_taker', **kwargs)
+        qos = loop_qos()
+        self.taken = 0
+        self.subs = [self.create_subscription(msg_type, topic, lambda _m: None, qos, raw=True)
+                     for topic, msg_type in TAKEN_TOPICS]
+
+    def take_all(self) -> int:
+        """Take every queued message; the number taken."""
+        taken = 0
+        for sub in self.subs:
+            while sub.handle.take_message(sub.msg_type, True) is not None:
+                taken += 1
+        self.taken += taken
+        return taken
 
 
 class Responder(Node):
@@ -123,16 +158,25 @@ def main(args: Sequence[str] | None = None) -> int:
     ``$DELAY_LOOP_EXECUTOR`` or ``events``).
     """
     parser = argparse.ArgumentParser(prog='python -m delay_tools.bench.pingpong')
-    parser.add_argument('--role', choices=('source', 'forwarder', 'responder'), required=True)
+    parser.add_argument('--role', choices=('source', 'forwarder', 'responder', 'taker'),
+                        required=True)
     parser.add_argument('--steps', type=int, default=3000)
+    parser.add_argument('--with-taker', action='store_true',
+                        help='source: also wait for the taker (the recorder floor) to match')
     parser.add_argument('--executor', choices=STRATEGIES, default=None)
     opts, ros_args = parser.parse_known_args(args)
     set_ros_environment_defaults()
     rclpy.init(args=ros_args)
     node: Node | None = None
     try:
-        if opts.role == 'source':
-            source = Source(opts.steps)
+        if opts.role == 'taker':
+            taker = Taker()
+            node = taker
+            while rclpy.ok():
+                taker.take_all()
+                time.sleep(TAKE_PERIOD)
+        elif opts.role == 'source':
+            source = Source(opts.steps, taker=opts.with_taker)
             node = source
             spin_node_until(source, source.finished.done, strategy=opts.executor)
             print(f'pingpong steps/s {source.steps_per_second:.1f}', flush=True)
