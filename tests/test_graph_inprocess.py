@@ -106,6 +106,26 @@ def test_rerun_is_bit_identical_even_with_perturbed_timing(graph_bag: Path, tmp_
         assert a[topic] == b[topic], f'{topic} differs between the two runs'
 
 
+def test_recorder_taking_in_batches_records_the_same_bytes(graph_bag: Path, tmp_path: Path,
+                                                           ros_context) -> None:
+    """The bench's in-process case: the recorder in no executor, its batch take between the
+    graph's callbacks. Every message of every tick, the same bytes, and the publish times are
+    the senders' (message info), not the header stamps."""
+    bag = tmp_path / 'batch'
+    nodes = run_graph(ros_context, SCENARIO, bag, batch_recorder=True)
+    assert nodes['plant'].finished.result() is True, nodes['plant'].error
+    assert nodes['recorder'].check['ok'], nodes['recorder'].check
+    a, b = message_data(graph_bag), message_data(bag)
+    for topic in TICK_TOPICS:
+        assert len(b[topic]) == SCENARIO.ticks + 1, topic
+        assert a[topic] == b[topic], f'{topic} differs'
+    publish = [m.publish_time_ns for m in read_messages(bag) if m.topic == '/joint_states']
+    assert publish[0] > 10**18  # the sender's wall-clock source time (ns since 1970) ...
+    stamped = [m.publish_time_ns for m in read_messages(graph_bag) if m.topic == '/joint_states']
+    assert stamped[-1] == SCENARIO.ticks * 1_000_000  # ... where the callbacks give the stamp
+    assert all(later >= earlier for earlier, later in zip(publish, publish[1:]))
+
+
 def test_jitter_and_dropout_channel_through_the_graph_equals_the_simulator(tmp_path: Path,
                                                                              ros_context) -> None:
     channel = {'kind': 'gamma', 'delay_min': 0.05, 'delay_max': 0.2, 'gamma_shape': 2.0,

@@ -387,6 +387,36 @@ def drain(executor: Any, node: RecorderNode, *, quiet: float = 0.3,
             last_change = time.monotonic()
 
 
+class BatchTake:
+    """The recorder's batch step: its timers (a timers-only wait set), then every queued message.
+
+    Called every :attr:`period` (``poll_period``) s by the recorder's own process (:func:`main`)
+    or, in a process that spins other nodes, between their callbacks; the recorder node is then
+    in no executor, so no message is dispatched to it one by one.
+
+    Raises:
+        DelayToolsError: the recorder's ``poll_period`` is 0 (one callback per message).
+    """
+
+    def __init__(self, node: RecorderNode) -> None:
+        self.node = node
+        self.period = float(node.get_parameter('poll_period').value)
+        if not self.period > 0:
+            raise DelayToolsError('batch take: the recorder has poll_period 0 (it takes one '
+                                  'message per callback)')
+        self.timers = WaitSetSpinner(context=node.context, subscriptions=False)
+        self.timers.add_node(node)
+
+    def __call__(self) -> int:
+        """Run the due timers, take and store every queued message; the number taken."""
+        self.timers.spin_once(timeout_sec=0.0)
+        return self.node.take_pending()
+
+    def shutdown(self) -> None:
+        """Forget the node."""
+        self.timers.shutdown()
+
+
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point: ``python -m delay_tools.recorder_node --ros-args -p output:=runs/x``.
 
@@ -402,22 +432,23 @@ def main(args: Sequence[str] | None = None) -> int:
         return RecorderNode()
 
     def run(node: RecorderNode) -> int:
-        poll = float(node.get_parameter('poll_period').value)
-        # Polling: timers from a timers-only wait set, messages taken in batches every ``poll``
-        # seconds (no wake-up per message, message info kept); else one callback per message.
-        executor = WaitSetSpinner(context=node.context, subscriptions=False) if poll > 0 \
-            else make_executor(context=node.context)
+        poll = float(node.get_parameter('poll_period').value) > 0
+        # Polling: timers from a timers-only wait set, messages taken in batches every
+        # poll_period (no wake-up per message, message info kept); else one callback per
+        # message.
+        batch = BatchTake(node) if poll else None
+        executor = batch.timers if batch is not None else make_executor(context=node.context)
         executors.append(executor)
-        executor.add_node(node)
+        if batch is None:
+            executor.add_node(node)
         while not node.finished.done() and not stop.is_set():
-            if poll > 0:
-                executor.spin_once(timeout_sec=0.0)
-                node.take_pending()
-                time.sleep(poll)
+            if batch is not None:
+                batch()
+                time.sleep(batch.period)
             else:
                 executor.spin_once(timeout_sec=0.05)
         drain(executor, node, limit=float(node.get_parameter('drain_timeout').value),
-              poll=poll > 0)
+              poll=poll)
         return 0
 
     def finish(node: RecorderNode) -> int:

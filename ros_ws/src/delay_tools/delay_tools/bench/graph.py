@@ -37,24 +37,35 @@ def _fresh_context() -> Any:
     return context
 
 
-def _spin(executor: Any, future: Any, timeout: float) -> None:
+def _spin(executor: Any, future: Any, timeout: float, *,
+          every: tuple[float, Callable[[], Any]] | None = None) -> None:
+    """Spin until ``future`` is done; ``every=(period, call)``: also ``call()`` each ``period`` s
+    between callbacks (the recorder's batch take)."""
     end = time.monotonic() + timeout
+    period, call = every if every is not None else (0.0, None)
+    next_call = time.monotonic() + period
     while not future.done():
-        if time.monotonic() > end:
+        now = time.monotonic()
+        if now > end:
             raise TimeoutError('benchmark run did not finish')
-        executor.spin_once(timeout_sec=0.05)
+        if call is not None and now >= next_call:
+            call()
+            next_call = now + period
+        executor.spin_once(timeout_sec=min(0.05, period) if call is not None else 0.05)
 
 
 def inprocess_graph(steps: int, *, record: bool = False) -> float:
-    """Lockstep steps/s of the graph in one process (the process's executor strategy)."""
+    """Lockstep steps/s of the graph in one process (the process's executor strategy); with
+    ``record`` the recorder is in no executor: its batch take (:class:`BatchTake`) runs every
+    ``poll_period`` between the graph's callbacks, as in its own process."""
     import rclpy
     from rclpy.parameter import Parameter
 
     from delay_controller.controller_node import ControllerNode
     from delay_plant.plant_node import PlantNode
-    from delay_plant.spinning import delivers_message_info, make_executor
+    from delay_plant.spinning import make_executor
     from delay_tools.launch.parameters import node_parameters
-    from delay_tools.recorder_node import RecorderNode
+    from delay_tools.recorder_node import BatchTake, RecorderNode
     from delay_tools.relay_node import RelayNode
     classes = {'plant': PlantNode, 'relay': RelayNode, 'controller': ControllerNode,
                'recorder': RecorderNode}
@@ -62,22 +73,26 @@ def inprocess_graph(steps: int, *, record: bool = False) -> float:
     with tempfile.TemporaryDirectory() as tmp:
         scenario = Scenario(duration=(steps - 1) / 1000.0)
         params = node_parameters(scenario, Path(tmp) / 'bag', record=record)
-        if record:
-            params['recorder']['message_info'] = delivers_message_info()
         nodes = {name: classes[name](context=context, parameter_overrides=[
             Parameter(k, value=v) for k, v in values.items()]) for name, values in params.items()}
         executor = make_executor(context=context)
-        for node in nodes.values():
-            executor.add_node(node)
+        for name, node in nodes.items():
+            if name != 'recorder':
+                executor.add_node(node)
+        # the recorder takes in batches between the graph's callbacks, as its own process does
+        batch = BatchTake(nodes['recorder']) if record else None
+        every = (batch.period, batch) if batch is not None else None
         try:
-            _spin(executor, nodes['plant'].finished, 300.0)
+            _spin(executor, nodes['plant'].finished, 300.0, every=every)
             if record:
-                _spin(executor, nodes['recorder'].finished, 60.0)
+                _spin(executor, nodes['recorder'].finished, 60.0, every=every)
                 nodes['recorder'].close()
             plant = nodes['plant']
             rate = plant.published / plant.wall_seconds
         finally:
             executor.shutdown()
+            if batch is not None:
+                batch.shutdown()
             for node in nodes.values():
                 node.destroy_node()
             rclpy.try_shutdown(context=context)
