@@ -156,6 +156,7 @@ def test_realtime_relay_restart_watchdog_takes_over_and_the_run_continues(tmp_pa
     back = log.index('watchdog: valid commands again')
     assert back > log.index('watchdog: no valid command')
     assert 'finished: 1601 ticks' in log
-    # the pacing thread's scheduling: granted, or a warning that says why not
+    # the pacing thread's scheduling: granted, or a warning that says why not (which one
+    # depends on the machine's permissions; that the outcome is said either way is the check)
     assert 'realtime: SCHED_FIFO 50' in log or 'SCHED_FIFO 50 not granted' in log
     assert 'realtime: cpu_dma_latency 0 us' in log or 'cpu_dma_latency 0 us not granted' in log

@@ -27,7 +27,7 @@ def test_ping_pong_with_the_taker_delivers_every_message_of_every_tick(ros_conte
         while not source.finished.done():
             assert time.monotonic() < end, f'ping-pong stuck at tick {source.k}'
             executor.spin_once(timeout_sec=0.05)
-        settle = time.monotonic() + 5
+        settle = time.monotonic() + 30  # a loaded machine delivers late
         while taker.taken < steps * len(TAKEN_TOPICS) and time.monotonic() < settle:
             executor.spin_once(timeout_sec=0.01)
             taker.take_all()

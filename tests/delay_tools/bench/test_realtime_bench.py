@@ -41,3 +41,21 @@ def test_score_checks_the_targets_and_names_the_cases() -> None:
     assert list(realtime_cases([1000.0, 2000.0], 60.0)) == [
         'realtime_graph_1000hz', 'realtime_floor_1000hz', 'realtime_graph_2000hz',
         'realtime_floor_2000hz']
+
+
+def test_a_failing_case_is_reported_and_the_other_figures_are_kept(monkeypatch, capsys) -> None:
+    import delay_tools.bench.graph as graph
+    from delay_tools.cli.main import main
+
+    def boom(steps: int) -> float:
+        raise RuntimeError('multi-process graph failed: plant exited 1')
+
+    monkeypatch.setattr(graph, 'bench_cases', lambda: {'boom': boom, 'steady': lambda n: 42.0})
+    code = main(['bench', '--cases', 'boom,steady', '--repeats', '2', '--realtime-seconds', '0',
+                 '--json'])
+    captured = capsys.readouterr()
+    report = json.loads(captured.out)
+    assert code == 1
+    assert report['failed_cases'] == ['boom (repeat 1)', 'boom (repeat 2)']
+    assert report['figures']['steady']['samples'] == [42.0, 42.0] and 'boom' not in report['figures']
+    assert 'plant exited 1' in captured.err

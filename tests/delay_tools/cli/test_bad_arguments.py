@@ -76,7 +76,10 @@ def test_bench_refuses_bad_realtime_options(capsys) -> None:
                        (['--realtime-seconds', '-1'], '--realtime-seconds must be >= 0'),
                        (['--cases', 'realtime_graph_1000hz', '--realtime-seconds', '0'],
                         'needs --realtime-seconds > 0'),
-                       (['--cases', 'realtime_graph_7hz'], 'unknown case')):
+                       (['--cases', 'realtime_graph_7hz'], 'its rate in --realtime-rates'),
+                       (['--realtime-rates', 'inf'], '(finite)'),
+                       (['--realtime-seconds', 'nan'], '(finite)'),
+                       (['--cases', 'realtime_bogus'], 'unknown case')):
         assert main(['bench', *argv]) == 2, argv
         assert text in capsys.readouterr().err, argv
 

@@ -60,7 +60,7 @@ from .ros_common import (
     stamp_from_ns,
     steady_clock,
 )
-from .scheduling import CpuLatencyRequest, request_fifo_priority
+from .scheduling import CpuLatencyRequest, grant_text, request_fifo_priority
 from .sensor import NoiseModel, NoiseSource
 from .spinning import spin_node_until, spin_paced
 from .timebase import (
@@ -155,8 +155,9 @@ class PlantNode(Node):
             'halting); -1 = no request. Not permitted: a warning, and the run goes on',
             int_range=(-1, 1000000)))
         p('pacing_busy_wait', 0.00015, _descriptor(
-            'realtime: the last part of each period the plant waits for by polling the clock '
-            '(still taking commands) instead of sleeping, s; 0 = sleep to the deadline',
+            'realtime, own process: the last part of each period the plant waits for by polling '
+            'the clock (still taking commands) instead of sleeping, s, at most a quarter of the '
+            'period (a longer value is cut to it); 0 = sleep to the deadline',
             float_range=(0.0, 0.01)))
         declare_model_parameters(self)
         p('noise', 'none', _descriptor('position measurement noise: none, chirp or white'))
@@ -262,6 +263,8 @@ class PlantNode(Node):
         self.realtime_priority = int(gp('realtime_priority').value)
         self.cpu_dma_latency = int(gp('cpu_dma_latency').value)
         self.pacing_busy_wait = float(gp('pacing_busy_wait').value)
+        #: The busy wait used: at most a quarter of the period, so the thread sleeps most of it.
+        self.busy_wait_s = min(self.pacing_busy_wait, 0.25 * self.stepper.period_ns * 1e-9)
         #: Realtime: what the operating system granted (:mod:`delay_plant.scheduling`).
         self.os_grants: dict[str, str] = {}
 
@@ -549,8 +552,7 @@ def _request_realtime(node: PlantNode, latency: CpuLatencyRequest) -> None:
     request; each outcome is logged and goes into the plant's /diagnostics."""
     for key, grant in (('realtime_priority', request_fifo_priority(node.realtime_priority)),
                        ('cpu_dma_latency', latency.hold())):
-        node.os_grants[key] = grant.detail if grant.granted else \
-            (f'not granted: {grant.detail}' if grant.requested else 'not requested')
+        node.os_grants[key] = grant_text(grant)
         if grant.requested and not grant.granted:
             node.get_logger().warn(f'{grant.requested} not granted: {grant.detail}; the '
                                    'period steps may come late')
@@ -568,11 +570,12 @@ def _run(node: PlantNode) -> int:
     loop = None
     if node.mode == 'realtime':
         node.paced = True
-        _request_realtime(node, latency)
 
         def loop(executor: Any) -> None:
+            # after the executor exists: threads it starts do not inherit SCHED_FIFO
+            _request_realtime(node, latency)
             spin_paced(executor, node.finished.done, node.realtime_next_due, node._realtime_step,
-                       busy_wait=node.pacing_busy_wait)
+                       busy_wait=node.busy_wait_s)
     try:
         spin_node_until(node, node.finished.done, loop=loop)
     except (PlantError, ValueError) as exc:  # a runtime fault: report it like any failure

@@ -43,6 +43,14 @@ class Grant:
     detail: str
 
 
+def grant_text(grant: Grant) -> str:
+    """The outcome as reported (log, /diagnostics, bench): what was granted,
+    ``not granted: <why>``, or ``not requested``."""
+    if grant.granted:
+        return grant.detail
+    return f'not granted: {grant.detail}' if grant.requested else 'not requested'
+
+
 def request_fifo_priority(priority: int) -> Grant:
     """Put the calling thread under SCHED_FIFO at ``priority``; 0 asks nothing.
 

@@ -146,17 +146,25 @@ def spin_until(executor: Any, done: Callable[[], bool], *,
         executor.spin_once(timeout_sec=timeout_sec)
 
 
+#: spin_paced: how long the pacing thread sleeps after a step when it is still behind schedule,
+#: s; it never runs without blocking (a SCHED_FIFO thread would hold a whole CPU).
+BEHIND_SLEEP = 5e-5
+
+
 def spin_paced(executor: Any, done: Callable[[], bool], next_due: Callable[[], float | None],
                on_due: Callable[[], None], *, busy_wait: float = 0.0,
-               clock: Callable[[], float] = time.monotonic) -> None:
+               clock: Callable[[], float] = time.monotonic,
+               sleep: Callable[[float], None] = time.sleep) -> None:
     """Run ``executor``'s callbacks, and ``on_due()`` whenever the deadline ``next_due()`` came.
 
     The realtime plant's loop: it waits for its messages in ``spin_once`` until ``busy_wait``
     seconds before the deadline (monotonic ``clock`` seconds), then polls the clock, still taking
     whatever message arrives (``spin_once(0)``), and calls ``on_due()`` at the deadline. A
     sleeping CPU wakes up late (README "Benchmark", realtime); polling the last stretch keeps
-    the step on time. ``next_due()`` None: no deadline yet (wait :data:`SPIN_TIMEOUT`). Stops
-    when ``done()`` or the context shuts down.
+    the step on time. After a step it takes one message; if the next deadline has already passed
+    (behind schedule) it also sleeps :data:`BEHIND_SLEEP`, so the thread blocks at least once per
+    step. ``next_due()`` None: no deadline yet (wait :data:`SPIN_TIMEOUT`). Stops when ``done()``
+    or the context shuts down.
     """
     context = executor.context
     while context.ok() and not done():
@@ -171,8 +179,10 @@ def spin_paced(executor: Any, done: Callable[[], bool], next_due: Callable[[], f
         while clock() < due and context.ok():
             executor.spin_once(timeout_sec=0.0)
         on_due()
-        # behind schedule the deadline is already past: still take one message per step
-        executor.spin_once(timeout_sec=0.0)
+        executor.spin_once(timeout_sec=0.0)  # one message per step, even behind schedule
+        following = next_due()
+        if following is not None and following <= clock():
+            sleep(BEHIND_SLEEP)
 
 
 def spin_node_until(node: Node, done: Callable[[], bool], *, strategy: str | None = None,

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from delay_plant.scheduling import CpuLatencyRequest, request_fifo_priority
-from delay_plant.spinning import spin_paced
+from delay_plant.spinning import BEHIND_SLEEP, spin_paced
 
 
 def test_priority_zero_asks_nothing_and_out_of_range_is_refused() -> None:
@@ -104,13 +104,25 @@ def test_paced_loop_steps_at_each_deadline_and_polls_only_the_last_stretch() -> 
     assert executor.timeouts.count(0.0) >= 4 * int(busy / 1e-6) - 8
 
 
-def test_paced_loop_behind_schedule_still_takes_messages() -> None:
+def test_paced_loop_behind_schedule_takes_messages_and_never_spins_without_blocking() -> None:
     now = [1.0]
     executor = _FakeExecutor(now)
     steps: list[int] = []
+    slept: list[float] = []
     spin_paced(executor, lambda: len(steps) == 3, lambda: 0.0, lambda: steps.append(1),
-               clock=lambda: now[0])
+               clock=lambda: now[0], sleep=slept.append)
     assert steps == [1, 1, 1] and executor.timeouts == [0.0, 0.0, 0.0]
+    assert slept == [BEHIND_SLEEP] * 3  # behind: it blocks once per step all the same
+
+
+def test_paced_loop_on_schedule_does_not_sleep_after_a_step() -> None:
+    now = [0.0]
+    executor = _FakeExecutor(now)
+    steps: list[float] = []
+    slept: list[float] = []
+    spin_paced(executor, lambda: len(steps) == 3, lambda: 0.01 * (len(steps) + 1),
+               lambda: steps.append(now[0]), clock=lambda: now[0], sleep=slept.append)
+    assert len(steps) == 3 and slept == []
 
 
 def test_paced_loop_ends_with_the_context() -> None:

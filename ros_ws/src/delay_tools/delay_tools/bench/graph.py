@@ -16,6 +16,7 @@ Each figure is reported with its target (the issue's floor) and the strategy the
 from __future__ import annotations
 
 import json
+import math
 import os
 import re
 import statistics
@@ -234,8 +235,10 @@ def bench_main(args: Any) -> int:
         print(f'bench: --realtime-rates {args.realtime_rates!r}: expected comma-separated Hz',
               file=sys.stderr)
         return 2
-    if realtime_seconds < 0 or any(not r > 0 for r in rates):
-        print('bench: --realtime-seconds must be >= 0 and --realtime-rates > 0', file=sys.stderr)
+    if not (math.isfinite(realtime_seconds) and realtime_seconds >= 0) or \
+            any(not (math.isfinite(r) and r > 0) for r in rates):
+        print('bench: --realtime-seconds must be >= 0 and --realtime-rates > 0 (finite)',
+              file=sys.stderr)
         return 2
     rt_cases = realtime_cases(rates, realtime_seconds) if realtime_seconds > 0 else {}
     # Old names: the floor of the strategy the loop runs with.
@@ -243,31 +246,53 @@ def bench_main(args: Any) -> int:
                'multiprocess_floor': f'multiprocess_floor_{strategy}'}
     if getattr(args, 'cases', None):
         wanted = [aliases.get(w, w) for w in args.cases.split(',')]
-        every_rt = realtime_cases(rates or [1000.0], realtime_seconds or 60.0)
-        unknown = set(wanted) - set(cases) - set(rt_cases) - set(every_rt)
+        unknown = {w for w in wanted if w not in cases and w not in rt_cases
+                   and not re.fullmatch(r'realtime_(graph|floor)_[0-9.e+]+hz', w)}
+        every_rt = realtime_cases(rates or [1000.0, 2000.0], 60.0)
         if unknown:
             print(f'bench: unknown case(s) {sorted(unknown)}; known: '
                   f'{sorted(cases) + sorted(aliases) + sorted(every_rt)}', file=sys.stderr)
             return 2
-        if any(w in every_rt and w not in rt_cases for w in wanted):
-            print('bench: a realtime case needs --realtime-seconds > 0 and its rate in '
-                  '--realtime-rates', file=sys.stderr)
+        missing = [w for w in wanted if w not in cases and w not in rt_cases]
+        if missing:
+            print(f'bench: {missing}: a realtime case needs --realtime-seconds > 0 and its rate '
+                  f'in --realtime-rates (now {realtime_seconds:g} s at {rates} Hz)',
+                  file=sys.stderr)
             return 2
         rt_cases = {name: rt_cases[name] for name in wanted if name in rt_cases}
         cases = {name: cases[name] for name in wanted if name in cases}
     load_start = os.getloadavg()
     samples: dict[str, list[float]] = {name: [] for name in cases}
     expect(args.repeats * len(cases) + len(rt_cases))
+    failed: list[str] = []
     for repeat in range(args.repeats):
         for name, case in cases.items():
-            value = case(args.steps)
+            try:
+                value = case(args.steps)
+            except (RuntimeError, OSError, subprocess.SubprocessError) as exc:
+                # reported; the other cases and repeats go on (TimeoutError is an OSError)
+                failed.append(f'{name} (repeat {repeat + 1})')
+                step(f'{name} failed')
+                print(f'bench: repeat {repeat + 1}/{args.repeats} {name} failed: {exc}',
+                      file=sys.stderr)
+                continue
             step(f'{name} {value:.0f} steps/s')
             samples[name].append(value)
             print(f'bench: repeat {repeat + 1}/{args.repeats} {name}: {value:.1f} steps/s',
                   file=sys.stderr)
+    samples = {name: values for name, values in samples.items() if values}
+    cases = {name: case for name, case in cases.items() if name in samples}
     realtime: dict[str, dict[str, Any]] = {}
     for name, (kind, rate) in rt_cases.items():  # once each: every run is a minute
-        realtime[name] = run_realtime_case(kind, rate, realtime_seconds)
+        try:
+            realtime[name] = run_realtime_case(kind, rate, realtime_seconds)
+        except (RuntimeError, OSError, subprocess.SubprocessError) as exc:
+            # a failed case is reported, and the figures measured so far are not lost
+            failed.append(name)
+            realtime[name] = {'error': str(exc)[-2000:], 'meets_on_time': False,
+                              'meets_rate': False}
+            print(f'bench: {name} failed: {exc}', file=sys.stderr)
+            continue
         step(f"{name} {100 * realtime[name].get('periods_on_time', 0.0):.2f} % on time")
         print(f"bench: {name}: {100 * realtime[name].get('periods_on_time', 0.0):.3f} % of "
               f'periods on time', file=sys.stderr)
@@ -329,13 +354,13 @@ def bench_main(args: Any) -> int:
         'ratio_live_to_recorded': paired('multiprocess_graph_live', 'multiprocess_graph_recorded')
         if 'multiprocess_graph_recorded' in samples else None,
         'live_ratio_target': LIVE_RATIO_TARGET,
-        'realtime': realtime, 'realtime_seconds': realtime_seconds,
+        'realtime': realtime, 'realtime_seconds': realtime_seconds, 'failed_cases': failed,
         'cpu_count': os.cpu_count(), 'load_average': os.getloadavg(),
         'load_average_start': load_start,
     }
     if args.json:
         print(json.dumps(report, sort_keys=True))
-        return 0
+        return 1 if failed else 0
     print(f'executor strategy: {strategy}')
     print(f"{'case':<38}{'median steps/s':>16}{'target':>9}{'/ best floor':>14}   samples")
     for name, entry in figures.items():
@@ -368,4 +393,6 @@ def bench_main(args: Any) -> int:
               'within 0.5 %, nothing lost; the floor is the same pacing loop with no work')
     print(f'load average: {load_start[0]:.2f} at the start, {os.getloadavg()[0]:.2f} at the end '
           f'on {os.cpu_count()} cores')
-    return 0
+    if failed:
+        print(f'bench: failed: {failed}', file=sys.stderr)
+    return 1 if failed else 0

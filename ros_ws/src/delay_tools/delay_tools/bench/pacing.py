@@ -22,7 +22,7 @@ from rclpy.node import Node
 
 from delay_plant.protocol import period_statistics
 from delay_plant.ros_common import set_ros_environment_defaults
-from delay_plant.scheduling import CpuLatencyRequest, request_fifo_priority
+from delay_plant.scheduling import CpuLatencyRequest, grant_text, request_fifo_priority
 from delay_plant.spinning import make_executor, spin_paced
 
 
@@ -45,11 +45,11 @@ def pace(rate_hz: float, seconds: float, *, priority: int = 50, latency_us: int 
     executor = make_executor(context=node.context, strategy='events')
     executor.add_node(node)
     latency = CpuLatencyRequest(latency_us)
-    grants = {}
-    for key, grant in (('realtime_priority', request_fifo_priority(priority)),
-                       ('cpu_dma_latency', latency.hold())):
-        grants[key] = grant.detail if grant.granted else f'not granted: {grant.detail}'
     walls: list[float] = []
+    grants = {key: grant_text(grant) for key, grant in (
+        ('realtime_priority', request_fifo_priority(priority)),  # after the executor: as the plant
+        ('cpu_dma_latency', latency.hold()))}
+    busy_wait = min(busy_wait, 0.25 * period_ns * 1e-9)  # the plant's cap
     base = time.monotonic() + 0.1
     try:
         spin_paced(executor, lambda: len(walls) >= total,
