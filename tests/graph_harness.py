@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import threading
-import time
 from pathlib import Path
 from typing import Any
 
@@ -15,7 +14,7 @@ from delay_controller.controller_node import ControllerNode
 from delay_plant.plant_node import PlantNode
 from delay_tools.launch.parameters import node_parameters, scenario_manifest
 from delay_tools.loop.scenario import Scenario
-from delay_tools.recorder_node import BatchTake, RecorderNode
+from delay_tools.recorder_node import BatchTake, RecorderNode, spin_taking
 from delay_tools.relay_node import RelayNode
 
 NODE_CLASSES = {'plant': PlantNode, 'relay': RelayNode, 'controller': ControllerNode,
@@ -29,15 +28,7 @@ def overrides(values: dict[str, Any]) -> list[Parameter]:
 def spin_until(executor: Executor, future: Any, timeout: float,
                batch: BatchTake | None = None) -> None:
     """Spin until ``future``; ``batch``: the recorder's batch take every its period too."""
-    end = time.monotonic() + timeout
-    next_take = time.monotonic()
-    while not future.done():
-        if time.monotonic() > end:
-            raise TimeoutError(f'graph did not finish within {timeout} s')
-        if batch is not None and time.monotonic() >= next_take:
-            batch()
-            next_take = time.monotonic() + batch.period
-        executor.spin_once(timeout_sec=0.005 if batch is not None else 0.05)
+    spin_taking(executor, future.done, timeout, batch)
 
 
 def run_graph(context: Any, scenario: Scenario, bag: Path, *,

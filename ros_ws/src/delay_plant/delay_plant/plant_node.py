@@ -60,9 +60,9 @@ from .ros_common import (
     stamp_from_ns,
     steady_clock,
 )
-from .scheduling import CpuLatencyRequest, grant_text, request_fifo_priority
+from .scheduling import CpuLatencyRequest, grant_text, request_realtime
 from .sensor import NoiseModel, NoiseSource
-from .spinning import spin_node_until, spin_paced
+from .spinning import capped_busy_wait, spin_node_until, spin_paced
 from .timebase import (
     MAX_STAMP_LEAD_RANGE,
     MAX_STAMP_LEAD_S,
@@ -262,9 +262,9 @@ class PlantNode(Node):
         self.paced = False
         self.realtime_priority = int(gp('realtime_priority').value)
         self.cpu_dma_latency = int(gp('cpu_dma_latency').value)
-        self.pacing_busy_wait = float(gp('pacing_busy_wait').value)
-        #: The busy wait used: at most a quarter of the period, so the thread sleeps most of it.
-        self.busy_wait_s = min(self.pacing_busy_wait, 0.25 * self.stepper.period_ns * 1e-9)
+        self.period_s = seconds_from_ns(self.stepper.period_ns)
+        #: The busy wait used: ``pacing_busy_wait`` cut to a quarter of the period.
+        self.busy_wait_s = capped_busy_wait(float(gp('pacing_busy_wait').value), self.period_s)
         #: Realtime: what the operating system granted (:mod:`delay_plant.scheduling`).
         self.os_grants: dict[str, str] = {}
 
@@ -333,8 +333,7 @@ class PlantNode(Node):
         elif self.paced:
             self._rt_base = time.monotonic()  # tick 0 is due now; _run's loop steps it
         else:
-            self._watchdog = self.create_timer(seconds_from_ns(self.stepper.period_ns),
-                                              self._realtime_step,
+            self._watchdog = self.create_timer(self.period_s, self._realtime_step,
                                               clock=steady_clock())
 
     def realtime_next_due(self) -> float | None:
@@ -342,7 +341,7 @@ class PlantNode(Node):
         before the run started."""
         if self._rt_base is None:
             return None
-        return self._rt_base + self.tick * self.stepper.period_ns * 1e-9
+        return self._rt_base + self.tick * self.period_s
 
     # -- publishing ----------------------------------------------------------------------------
     def _t_ns(self) -> int:
@@ -550,8 +549,7 @@ ACK_DEADLINE_S = 25.0
 def _request_realtime(node: PlantNode, latency: CpuLatencyRequest) -> None:
     """Realtime, own process: SCHED_FIFO for this (the pacing) thread and the CPU latency
     request; each outcome is logged and goes into the plant's /diagnostics."""
-    for key, grant in (('realtime_priority', request_fifo_priority(node.realtime_priority)),
-                       ('cpu_dma_latency', latency.hold())):
+    for key, grant in request_realtime(node.realtime_priority, latency).items():
         node.os_grants[key] = grant_text(grant)
         if grant.requested and not grant.granted:
             node.get_logger().warn(f'{grant.requested} not granted: {grant.detail}; the '

@@ -75,6 +75,17 @@ def request_fifo_priority(priority: int) -> Grant:
     return Grant(requested, True, requested)
 
 
+def request_realtime(priority: int, latency: 'CpuLatencyRequest') -> dict[str, Grant]:
+    """Both requests for the calling thread, in order: SCHED_FIFO at ``priority``, then
+    ``latency.hold()``. Call it once the executor exists, so its threads are not FIFO.
+
+    Returns:
+        ``{'realtime_priority': ..., 'cpu_dma_latency': ...}`` (the parameters' names).
+    """
+    return {'realtime_priority': request_fifo_priority(priority),
+            'cpu_dma_latency': latency.hold()}
+
+
 class CpuLatencyRequest:
     """A PM QoS CPU wake-up latency request, held from :meth:`hold` to :meth:`release`.
 

@@ -151,6 +151,16 @@ def spin_until(executor: Any, done: Callable[[], bool], *,
 BEHIND_SLEEP = 5e-5
 
 
+#: The busy wait of :func:`spin_paced` is at most this fraction of the period.
+BUSY_WAIT_FRACTION = 0.25
+
+
+def capped_busy_wait(busy_wait: float, period_s: float) -> float:
+    """``busy_wait`` (s) cut to :data:`BUSY_WAIT_FRACTION` of the period ``period_s`` (s), so
+    the pacing thread sleeps through most of every period."""
+    return min(busy_wait, BUSY_WAIT_FRACTION * period_s)
+
+
 def spin_paced(executor: Any, done: Callable[[], bool], next_due: Callable[[], float | None],
                on_due: Callable[[], None], *, busy_wait: float = 0.0,
                clock: Callable[[], float] = time.monotonic,

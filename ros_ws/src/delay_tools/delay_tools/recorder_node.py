@@ -28,7 +28,12 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
 from delay_plant.ros_common import diagnostic_array, loop_qos, run_node, steady_clock
-from delay_plant.spinning import WaitSetSpinner, delivers_message_info, make_executor
+from delay_plant.spinning import (
+    SPIN_TIMEOUT,
+    WaitSetSpinner,
+    delivers_message_info,
+    make_executor,
+)
 from delay_tools.bags.cdr import has_header_first, header_stamp_ns, import_message_type
 from delay_tools.bags.manifest import base_manifest
 from delay_tools.bags.writer import BagWriter, qos_yaml
@@ -415,6 +420,27 @@ class BatchTake:
     def shutdown(self) -> None:
         """Forget the node."""
         self.timers.shutdown()
+
+
+def spin_taking(executor: Any, done: Callable[[], bool], timeout: float,
+                batch: BatchTake | None = None) -> None:
+    """Spin ``executor`` until ``done()``; ``batch``: also the recorder's batch take, every its
+    period between the callbacks (the recorder in the same process, in no executor).
+
+    Raises:
+        TimeoutError: not done within ``timeout`` s of wall time.
+    """
+    end = time.monotonic() + timeout
+    next_take = time.monotonic()
+    wait = min(SPIN_TIMEOUT, batch.period) if batch is not None else SPIN_TIMEOUT
+    while not done():
+        now = time.monotonic()
+        if now > end:
+            raise TimeoutError(f'the run did not finish within {timeout:g} s')
+        if batch is not None and now >= next_take:
+            batch()
+            next_take = now + batch.period
+        executor.spin_once(timeout_sec=wait)
 
 
 def main(args: Sequence[str] | None = None) -> int:

@@ -38,21 +38,10 @@ def _fresh_context() -> Any:
     return context
 
 
-def _spin(executor: Any, future: Any, timeout: float, *,
-          every: tuple[float, Callable[[], Any]] | None = None) -> None:
-    """Spin until ``future`` is done; ``every=(period, call)``: also ``call()`` each ``period`` s
-    between callbacks (the recorder's batch take)."""
-    end = time.monotonic() + timeout
-    period, call = every if every is not None else (0.0, None)
-    next_call = time.monotonic() + period
-    while not future.done():
-        now = time.monotonic()
-        if now > end:
-            raise TimeoutError('benchmark run did not finish')
-        if call is not None and now >= next_call:
-            call()
-            next_call = now + period
-        executor.spin_once(timeout_sec=min(0.05, period) if call is not None else 0.05)
+def _spin(executor: Any, future: Any, timeout: float, batch: Any = None) -> None:
+    """Spin until ``future`` is done (:func:`delay_tools.recorder_node.spin_taking`)."""
+    from delay_tools.recorder_node import spin_taking
+    spin_taking(executor, future.done, timeout, batch)
 
 
 def inprocess_graph(steps: int, *, record: bool = False) -> float:
@@ -82,11 +71,10 @@ def inprocess_graph(steps: int, *, record: bool = False) -> float:
                 executor.add_node(node)
         # the recorder takes in batches between the graph's callbacks, as its own process does
         batch = BatchTake(nodes['recorder']) if record else None
-        every = (batch.period, batch) if batch is not None else None
         try:
-            _spin(executor, nodes['plant'].finished, 300.0, every=every)
+            _spin(executor, nodes['plant'].finished, 300.0, batch)
             if record:
-                _spin(executor, nodes['recorder'].finished, 60.0, every=every)
+                _spin(executor, nodes['recorder'].finished, 60.0, batch)
                 nodes['recorder'].close()
             plant = nodes['plant']
             rate = plant.published / plant.wall_seconds
@@ -226,7 +214,12 @@ def bench_main(args: Any) -> int:
     ensure_domain_id()
     strategy = executor_strategy()
     cases = bench_cases()
-    from delay_tools.bench.realtime import realtime_cases, run_realtime_case
+    from delay_tools.bench.realtime import (
+        ON_TIME_TARGET,
+        RATE_TOLERANCE,
+        realtime_cases,
+        run_realtime_case,
+    )
     realtime_seconds = float(getattr(args, 'realtime_seconds', 0.0) or 0.0)
     try:
         rates = [float(r) for r in str(getattr(args, 'realtime_rates', '') or '').split(',')
@@ -389,8 +382,9 @@ def bench_main(args: Any) -> int:
               f"{period:>24}{'-' if lost is None else lost:>6}  "
               f"{entry.get('realtime_priority', '-')}; {entry.get('cpu_dma_latency', '-')}")
     if realtime:
-        print(f'realtime target: >= {100 * 0.999:.1f} % of periods within half a period, rate '
-              'within 0.5 %, nothing lost; the floor is the same pacing loop with no work')
+        print(f'realtime target: >= {100 * ON_TIME_TARGET:.1f} % of periods within half a '
+              f'period, rate within {100 * RATE_TOLERANCE:g} %, nothing lost; the floor is the '
+              'same pacing loop with no work')
     print(f'load average: {load_start[0]:.2f} at the start, {os.getloadavg()[0]:.2f} at the end '
           f'on {os.cpu_count()} cores')
     if failed:

@@ -22,8 +22,9 @@ from rclpy.node import Node
 
 from delay_plant.protocol import period_statistics
 from delay_plant.ros_common import set_ros_environment_defaults
-from delay_plant.scheduling import CpuLatencyRequest, grant_text, request_fifo_priority
-from delay_plant.spinning import make_executor, spin_paced
+from delay_plant.scheduling import CpuLatencyRequest, grant_text, request_realtime
+from delay_plant.spinning import capped_busy_wait, make_executor, spin_paced
+from delay_plant.timebase import seconds_from_ns
 
 
 def pace(rate_hz: float, seconds: float, *, priority: int = 50, latency_us: int = 0,
@@ -46,15 +47,14 @@ def pace(rate_hz: float, seconds: float, *, priority: int = 50, latency_us: int 
     executor.add_node(node)
     latency = CpuLatencyRequest(latency_us)
     walls: list[float] = []
-    grants = {key: grant_text(grant) for key, grant in (
-        ('realtime_priority', request_fifo_priority(priority)),  # after the executor: as the plant
-        ('cpu_dma_latency', latency.hold()))}
-    busy_wait = min(busy_wait, 0.25 * period_ns * 1e-9)  # the plant's cap
+    # after the executor, as the plant does
+    grants = {key: grant_text(grant) for key, grant in request_realtime(priority, latency).items()}
+    period_s = seconds_from_ns(period_ns)
     base = time.monotonic() + 0.1
     try:
-        spin_paced(executor, lambda: len(walls) >= total,
-                   lambda: base + len(walls) * period_ns * 1e-9,
-                   lambda: walls.append(time.monotonic()), busy_wait=busy_wait)
+        spin_paced(executor, lambda: len(walls) >= total, lambda: base + len(walls) * period_s,
+                   lambda: walls.append(time.monotonic()),
+                   busy_wait=capped_busy_wait(busy_wait, period_s))
     finally:
         latency.release()
         executor.shutdown()
